@@ -57,24 +57,17 @@ class RLADSAC(RLADAlgorithm, SAC):
 
         with th.no_grad():
             next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations)
-            next_q_values, _ = th.min(
-                th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True
-            )
-            next_q_values = next_q_values - ent_coef * next_log_prob
-            target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_q_values
+            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef)
             weights = self.bootstrap_weights(data.next_observations, next_actions)
 
         current_q_values = self.critic(data.observations, data.actions)
-        critic_loss = 0.5 * sum(weighted_mse(current_q, target_q_values, weights) for current_q in current_q_values)
-        assert isinstance(critic_loss, th.Tensor)
+        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
         self.critic.optimizer.zero_grad()
         critic_loss.backward()
         self.critic.optimizer.step()
 
         with frozen(self.critic):
-            min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
-            actor_weights = self.actor_weights(weights, data.observations, actions_pi)
-            actor_loss = weighted_mean(ent_coef * log_prob - min_qf_pi, actor_weights)
+            actor_loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
         self.actor.optimizer.step()
@@ -82,8 +75,60 @@ class RLADSAC(RLADAlgorithm, SAC):
         if self._n_updates % self.target_update_interval == 0:
             self.update_targets()
         self._n_updates += 1
-        losses.update(critic_loss=critic_loss, actor_loss=actor_loss, ent_coef=ent_coef.mean())
+        losses.update(critic_loss=critic_loss, actor_loss=actor_loss, ent_coef=ent_coef.mean(), **critic_logs)
         self.record_update(losses, th.cat(current_q_values, dim=1))
+
+    def _target_q_values(
+        self, data: ReplayBufferSamples, next_actions: th.Tensor, next_log_prob: th.Tensor, ent_coef: th.Tensor
+    ) -> th.Tensor:
+        """
+        :param data: The batch
+        :param next_actions: a' ~ pi(s'), shape (batch, action_dim)
+        :param next_log_prob: log pi(a'|s'), shape (batch, 1)
+        :param ent_coef: The entropy coefficient of this update
+        :return: The soft Bellman target ``r + gamma (1 - d) (min_j Qtarget_j(s', a') - alpha log pi(a'|s'))``
+        """
+        next_q_values, _ = th.min(th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
+        next_q_values = next_q_values - ent_coef * next_log_prob
+        return data.rewards + (1 - data.dones) * self.gamma * next_q_values
+
+    def _critic_loss(
+        self,
+        data: ReplayBufferSamples,
+        current_q_values: tuple[th.Tensor, ...],
+        target_q_values: th.Tensor,
+        weights: th.Tensor | None,
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """
+        :param data: The batch
+        :param current_q_values: Every critic's Q(s, a) of the batch, each of shape (batch, 1)
+        :param target_q_values: The Bellman targets, shape (batch, 1)
+        :param weights: The bootstrap weights w(s', a'), or None
+        :return: The critic loss ``1/2 sum_j mean_b[w_b (Q_j(s_b, a_b) - y_b)^2]`` and extra statistics to log (none)
+        """
+        critic_loss = 0.5 * sum(weighted_mse(current_q, target_q_values, weights) for current_q in current_q_values)
+        assert isinstance(critic_loss, th.Tensor)
+        return critic_loss, {}
+
+    def _actor_loss(
+        self,
+        data: ReplayBufferSamples,
+        actions_pi: th.Tensor,
+        log_prob: th.Tensor,
+        ent_coef: th.Tensor,
+        weights: th.Tensor | None,
+    ) -> th.Tensor:
+        """
+        :param data: The batch
+        :param actions_pi: a~ ~ pi(s), reparametrized, shape (batch, action_dim)
+        :param log_prob: log pi(a~|s), shape (batch, 1)
+        :param ent_coef: The entropy coefficient of this update
+        :param weights: The bootstrap weights w(s', a'), or None
+        :return: The actor loss ``mean_b[w_b (alpha log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b))]`` (critic frozen)
+        """
+        min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
+        actor_weights = self.actor_weights(weights, data.observations, actions_pi)
+        return weighted_mean(ent_coef * log_prob - min_qf_pi, actor_weights)
 
     def learn(
         self: SelfRLADSAC,
