@@ -112,7 +112,7 @@ def million_pair_fit_seconds(fit_threads: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=["hopper", "halfcheetah"])
-    parser.add_argument("--detectors", nargs="+", default=["deep_svdd", "dagmm"])
+    parser.add_argument("--detectors", nargs="+", default=["deep_svdd", "dagmm", "action_density"])
     parser.add_argument("--fit-threads", type=int, default=2)
     parser.add_argument("--skip-1m", action="store_true", help="skip the 1M x 23 Deep SVDD fit timing")
     args = parser.parse_args()

@@ -11,6 +11,7 @@ from sklearn.metrics import roc_auc_score
 
 from sb3_rlad.detectors import (
     DAGMM,
+    ActionDensity,
     BaseDetector,
     DeepSVDD,
     DetectorFileError,
@@ -25,6 +26,7 @@ from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
 OBS_DIM, ACTION_DIM = 7, 3
 SMALL_SVDD: dict[str, Any] = {"hidden_sizes": (32,), "rep_dim": 8}
 SMALL_DAGMM: dict[str, Any] = {"hidden_sizes": (16,), "estimation_hidden_sizes": (8,), "n_components": 2}
+SMALL_DENSITY: dict[str, Any] = {"hidden_sizes": (32,), "n_components": 2}
 FIT_KWARGS: dict[str, Any] = {"epochs": 4, "batch_size": 128, "seed": 0, "device": "cpu"}
 
 
@@ -40,10 +42,11 @@ def fitted() -> dict[str, BaseDetector]:
     return {
         "deep_svdd": DeepSVDD(**SMALL_SVDD).fit(data, **FIT_KWARGS),
         "dagmm": DAGMM(**SMALL_DAGMM).fit(data, **FIT_KWARGS),
+        "action_density": ActionDensity(**SMALL_DENSITY).fit(data, **FIT_KWARGS),
     }
 
 
-@pytest.fixture(params=["deep_svdd", "dagmm"])
+@pytest.fixture(params=["deep_svdd", "dagmm", "action_density"])
 def detector(request: pytest.FixtureRequest, fitted: dict[str, BaseDetector]) -> BaseDetector:
     return fitted[request.param]
 
@@ -53,6 +56,19 @@ def test_far_points_score_above_near_points(detector: BaseDetector) -> None:
     far_scores = detector.score(*gaussian_pairs(500, seed=2, scale=4.0))
     labels = np.r_[np.zeros(500), np.ones(500)]
     assert roc_auc_score(labels, th.cat([near_scores, far_scores]).numpy()) > 0.95
+
+
+def test_action_density_flags_actions_wrong_for_their_state() -> None:
+    """a = sin(3 s_0) + noise: a shuffled action is typical on its own, but not at its state."""
+    rng = np.random.default_rng(0)
+    observations = rng.uniform(-1, 1, (4000, 2)).astype(np.float32)
+    actions = (np.sin(3 * observations[:, :1]) + 0.05 * rng.normal(size=(4000, 1))).astype(np.float32)
+    detector = ActionDensity(**SMALL_DENSITY).fit((observations, actions), epochs=30, batch_size=128, seed=0, device="cpu")
+    assert detector.action_dim == 1
+    test_obs, test_actions = observations[-500:], actions[-500:]
+    shuffled = rng.permutation(test_actions)
+    scores = th.cat([detector.score(test_obs, test_actions), detector.score(test_obs, shuffled)]).numpy()
+    assert roc_auc_score(np.r_[np.zeros(500), np.ones(500)], scores) > 0.9
 
 
 def test_score_output(detector: BaseDetector) -> None:
@@ -234,6 +250,7 @@ class _Opaque:
         (lambda checkpoint: {**checkpoint, "format_version": 99}, "format version 99"),
         (lambda checkpoint: {**checkpoint, "format": "something-else"}, "no format tag"),
         (lambda checkpoint: {**checkpoint, "input_dim": 12}, "input mean must be a finite tensor of shape \\(12,\\)"),
+        (lambda checkpoint: {**checkpoint, "action_dim": 10}, "action dimension 10 does not fit input dimension 10"),
         (lambda checkpoint: {**checkpoint, "detector": "unknown"}, "not registered"),
         (lambda checkpoint: {**checkpoint, "class_name": "Other"}, "holds a Other"),
         (lambda checkpoint: {**checkpoint, "calibration": {}}, "calibration"),

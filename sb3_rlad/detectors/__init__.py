@@ -1,5 +1,6 @@
 """Anomaly detectors on (observation, action) pairs, the first stage of RLAD."""
 
+from sb3_rlad.detectors.action_density import ActionDensity
 from sb3_rlad.detectors.base import BaseDetector
 from sb3_rlad.detectors.dagmm import DAGMM
 from sb3_rlad.detectors.deep_svdd import DeepSVDD
@@ -9,9 +10,11 @@ from sb3_rlad.detectors.registry import DetectorFileError, load_detector, make_d
 register_detector("deep_svdd", DeepSVDD)
 register_detector("dagmm", DAGMM)
 register_detector("pyod", PyODDetector)
+register_detector("action_density", ActionDensity)
 
 __all__ = [
     "DAGMM",
+    "ActionDensity",
     "BaseDetector",
     "DeepSVDD",
     "DetectorFileError",

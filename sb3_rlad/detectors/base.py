@@ -1,6 +1,7 @@
 """Base class of the anomaly detectors: data handling, training loop, calibration, weights and saving."""
 
 import inspect
+import itertools
 import math
 import os
 import tempfile
@@ -35,7 +36,8 @@ DetectorData = Union[tuple[ArrayLike, ArrayLike], "OfflineReplayBuffer"]
 LossFunction = Callable[[th.Tensor], th.Tensor]
 
 FILE_FORMAT = "sb3_rlad.detector"
-FORMAT_VERSION = 1
+# Version 2 added the action dimension (the observation/action split of the inputs)
+FORMAT_VERSION = 2
 # Features with a smaller standard deviation are only centred, not scaled
 MIN_INPUT_STD = 1e-6
 # Samples per chunk when a whole data set goes through a network without gradients
@@ -82,6 +84,7 @@ class BaseDetector(nn.Module, ABC):
         self.patience = patience
         self.weight_decay = weight_decay
         self.input_dim: int | None = None
+        self.action_dim: int | None = None
         self.register_buffer("input_mean", th.zeros(0), persistent=False)
         self.register_buffer("input_std", th.ones(0), persistent=False)
         self.calibration_stats: dict[str, float] = {}
@@ -158,7 +161,7 @@ class BaseDetector(nn.Module, ABC):
         if progress_bar and tqdm is None:
             raise ImportError("The progress bar needs tqdm and rich: pip install tqdm rich")
         device = get_device(device)
-        inputs = self._as_training_inputs(data, device)
+        inputs, self.action_dim = self._as_training_inputs(data, device)
         batch_size = batch_size or self.default_batch_size
         lr = lr or self.default_lr
         start = time.perf_counter()
@@ -253,6 +256,7 @@ class BaseDetector(nn.Module, ABC):
             "class_name": type(self).__name__,
             "kwargs": self.get_params(),
             "input_dim": self.input_dim,
+            "action_dim": self.action_dim,
             "input_stats": {"mean": self.input_mean.cpu(), "std": self.input_std.cpu()},
             "calibration": dict(self.calibration_stats),
             "fit_metadata": dict(self.fit_metadata),
@@ -268,6 +272,7 @@ class BaseDetector(nn.Module, ABC):
         :param device: Device to put the detector on
         """
         input_dim = checkpoint["input_dim"]
+        self.action_dim = checkpoint["action_dim"]
         self._build(input_dim)
         self.input_dim = input_dim
         self.input_mean = checkpoint["input_stats"]["mean"].float()
@@ -370,8 +375,8 @@ class BaseDetector(nn.Module, ABC):
         if not self.is_fitted:
             raise RuntimeError(f"This {type(self).__name__} is not fitted: call fit() first or use load_detector()")
 
-    def _as_training_inputs(self, data: DetectorData, device: th.device) -> th.Tensor:
-        """Concatenate (observation, action) training pairs into one float32 tensor on ``device``."""
+    def _as_training_inputs(self, data: DetectorData, device: th.device) -> tuple[th.Tensor, int]:
+        """Concatenate (observation, action) training pairs into one float32 tensor on ``device``; return it and action_dim."""
         if isinstance(data, tuple | list):
             if len(data) != 2:
                 raise ValueError(f"Expected an (observations, actions) pair, got a sequence of length {len(data)}")
@@ -383,7 +388,7 @@ class BaseDetector(nn.Module, ABC):
             raise ValueError(f"Need at least 2 (observation, action) pairs to fit a detector, got {len(inputs)}")
         if not bool(th.isfinite(inputs).all()):
             raise ValueError("The training data contains NaN or infinite values")
-        return inputs
+        return inputs, int(th.as_tensor(actions).shape[1])
 
     def _concat_inputs(self, observations: ArrayLike, actions: ArrayLike) -> th.Tensor:
         """Concatenated inputs for scoring, checked against the fitted input dimension."""
@@ -503,3 +508,19 @@ def _atomic_torch_save(obj: dict[str, Any], path: str) -> None:
     except BaseException:
         os.unlink(tmp_path)
         raise
+
+
+def mlp(sizes: list[int], activation: type[nn.Module] = nn.Tanh, dropout: float = 0.0) -> nn.Sequential:
+    """
+    :param sizes: Input width, hidden widths, output width
+    :param activation: Activation between the layers
+    :param dropout: Dropout after each activation (0: none)
+    :return: Linear layers with the activation (and dropout) between them and a linear output layer
+    """
+    layers: list[nn.Module] = []
+    for n_in, n_out in itertools.pairwise(sizes[:-1]):
+        layers += [nn.Linear(n_in, n_out), activation()]
+        if dropout > 0:
+            layers.append(nn.Dropout(dropout))
+    layers.append(nn.Linear(sizes[-2], sizes[-1]))
+    return nn.Sequential(*layers)

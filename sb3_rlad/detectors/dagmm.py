@@ -1,29 +1,16 @@
 """DAGMM (Zong et al. 2018, "Deep Autoencoding Gaussian Mixture Model", https://openreview.net/forum?id=BJJLHbb0-)."""
 
-import itertools
 import math
 from typing import Any, ClassVar
 
 import torch as th
 import torch.nn.functional as F
-from torch import nn
 
 from sb3_rlad.common.weights import Calibration
-from sb3_rlad.detectors.base import CHUNK_SIZE, BaseDetector, TrainingConfig
+from sb3_rlad.detectors.base import CHUNK_SIZE, BaseDetector, TrainingConfig, mlp
 
 # Floor on mixture weights, so that log(phi) stays finite for a component no sample chose
 MIN_MIXTURE_WEIGHT = 1e-12
-
-
-def _mlp(sizes: list[int], dropout: float = 0.0) -> nn.Sequential:
-    """Linear layers with tanh (and dropout) between them, a linear output layer."""
-    layers: list[nn.Module] = []
-    for n_in, n_out in itertools.pairwise(sizes[:-1]):
-        layers += [nn.Linear(n_in, n_out), nn.Tanh()]
-        if dropout > 0:
-            layers.append(nn.Dropout(dropout))
-    layers.append(nn.Linear(sizes[-2], sizes[-1]))
-    return nn.Sequential(*layers)
 
 
 def mixture_terms(
@@ -134,9 +121,9 @@ class DAGMM(BaseDetector):
 
     def _build(self, input_dim: int) -> None:
         sizes = [input_dim, *self.hidden_sizes, self.latent_dim]
-        self.encoder = _mlp(sizes)
-        self.decoder = _mlp(sizes[::-1])
-        self.estimation = _mlp([self.latent_dim + 2, *self.estimation_hidden_sizes, self.n_components], self.dropout)
+        self.encoder = mlp(sizes)
+        self.decoder = mlp(sizes[::-1])
+        self.estimation = mlp([self.latent_dim + 2, *self.estimation_hidden_sizes, self.n_components], dropout=self.dropout)
 
     def _features(self, standardized: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """Return the feature z of each sample and its squared reconstruction error."""

@@ -20,6 +20,7 @@ CHECKPOINT_KEYS: dict[str, type | tuple[type, ...]] = {
     "class_name": str,
     "kwargs": dict,
     "input_dim": int,
+    "action_dim": int,
     "input_stats": dict,
     "calibration": dict,
     "fit_metadata": dict,
@@ -130,6 +131,10 @@ def _check_contents(path: str, checkpoint: dict[str, Any]) -> None:
             f"{path} holds a {checkpoint['class_name']}, but {name!r} is registered for {DETECTOR_REGISTRY[name].__name__}"
         )
     input_dim = checkpoint["input_dim"]
+    if not 0 < checkpoint["action_dim"] < input_dim:
+        raise DetectorFileError(
+            f"{path}: action dimension {checkpoint['action_dim']} does not fit input dimension {input_dim}"
+        )
     for key in ("mean", "std"):
         stat = checkpoint["input_stats"].get(key)
         if not isinstance(stat, th.Tensor) or stat.shape != (input_dim,) or not bool(th.isfinite(stat).all()):

@@ -1,0 +1,94 @@
+"""A conditional detector: the negative log-likelihood of the action under a mixture density model of p(a | s)."""
+
+import math
+from typing import Any, ClassVar
+
+import torch as th
+import torch.nn.functional as F
+from torch import nn
+
+from sb3_rlad.common.weights import Calibration
+from sb3_rlad.detectors.base import BaseDetector, TrainingConfig, mlp
+
+LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
+
+
+class ActionDensity(BaseDetector):
+    """
+    Behaviour density: a mixture density network (Bishop 1994) models the dataset's actions given the state,
+    ``p(a | s) = sum_k pi_k(s) N(a; mu_k(s), diag sigma_k(s)^2)``, fitted by maximum likelihood on the
+    standardized (s, a) pairs; the score is ``-log p(a | s)``.
+
+    Unlike Deep SVDD and DAGMM, which model the joint distribution of (s, a), the score only asks how
+    likely the action is at its state, which is the question RLAD's weights put to a detector: an
+    action far from the data at a common state is anomalous even when both parts are typical on their
+    own. The detector benchmark (``benchmarks/detectors.py``) measures it next to the two paper detectors.
+    Scores are log-densities (negative for concentrated behaviour), so the weight is DAGMM's:
+    ``2 sigmoid(-z)`` on the z-scored score.
+
+    :param hidden_sizes: Widths of the state network's hidden layers (ReLU)
+    :param n_components: Number of mixture components
+    :param min_log_std: Lower bound of the components' log standard deviations (standardized action units)
+    :param max_log_std: Upper bound of the components' log standard deviations
+    :param validation_fraction: Fraction of the data held out for early stopping
+    :param patience: Epochs without a validation improvement before training stops
+    :param weight_decay: L2 penalty on the weights
+    """
+
+    default_calibration: ClassVar[Calibration] = "zscore"
+    default_weight_fn: ClassVar[str] = "sigmoid"
+    default_lr: ClassVar[float] = 1e-3
+    default_batch_size: ClassVar[int] = 256
+
+    def __init__(
+        self,
+        hidden_sizes: tuple[int, ...] = (256, 256),
+        n_components: int = 5,
+        min_log_std: float = -5.0,
+        max_log_std: float = 2.0,
+        validation_fraction: float = 0.1,
+        patience: int = 5,
+        weight_decay: float = 0.0,
+    ) -> None:
+        super().__init__(validation_fraction=validation_fraction, patience=patience, weight_decay=weight_decay)
+        if n_components < 1:
+            raise ValueError(f"n_components must be at least 1, got {n_components}")
+        if not min_log_std < max_log_std:
+            raise ValueError(f"min_log_std ({min_log_std}) must be below max_log_std ({max_log_std})")
+        self.hidden_sizes = tuple(hidden_sizes)
+        self.n_components = n_components
+        self.min_log_std = min_log_std
+        self.max_log_std = max_log_std
+
+    def _build(self, input_dim: int) -> None:
+        assert self.action_dim is not None
+        self.obs_dim = input_dim - self.action_dim
+        n_outputs = self.n_components * (1 + 2 * self.action_dim)
+        self.network: nn.Sequential = mlp([self.obs_dim, *self.hidden_sizes, n_outputs], activation=nn.ReLU)
+
+    def _log_likelihood(self, standardized: th.Tensor) -> th.Tensor:
+        """``log p(a | s)`` of standardized (s, a) rows, shape (n,)."""
+        observations, actions = standardized.split([self.obs_dim, standardized.shape[1] - self.obs_dim], dim=1)
+        n_components, action_dim = self.n_components, actions.shape[1]
+        logits, means, log_stds = self.network(observations).split(
+            [n_components, n_components * action_dim, n_components * action_dim], dim=1
+        )
+        means = means.view(-1, n_components, action_dim)
+        log_stds = log_stds.view(-1, n_components, action_dim).clamp(self.min_log_std, self.max_log_std)
+        z = (actions.unsqueeze(1) - means) * th.exp(-log_stds)
+        component_log_likelihoods = -(0.5 * z.square() + log_stds + LOG_SQRT_2PI).sum(dim=2)
+        return th.logsumexp(F.log_softmax(logits, dim=1) + component_log_likelihoods, dim=1)
+
+    def _loss(self, standardized: th.Tensor) -> th.Tensor:
+        return -self._log_likelihood(standardized).mean()
+
+    def _train_standardized(self, train: th.Tensor, validation: th.Tensor, config: TrainingConfig) -> dict[str, Any]:
+        return {"losses": self._run_phase(self._loss, list(self.parameters()), train, validation, config, "ActionDensity")}
+
+    @th.no_grad()
+    def _prepare_scoring(self) -> None:
+        self._input_scale = self.input_std.reciprocal()
+        self._input_shift = -self.input_mean * self._input_scale
+
+    def _score(self, inputs: th.Tensor) -> th.Tensor:
+        return -self._log_likelihood(th.addcmul(self._input_shift, inputs, self._input_scale))
