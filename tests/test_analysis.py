@@ -32,7 +32,8 @@ from sb3_rlad.common.offline import OfflineSAC
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
 from sb3_rlad.datasets import make_pendulum_dataset
 from sb3_rlad.rlad_sac import RLADSAC
-from tests.helpers import DETECTOR_FIT, SMALL_SVDD, small_net
+
+from helpers import DETECTOR_FIT, SMALL_SVDD, small_net
 
 # A critic without hidden layers: each Q-network is one Linear layer, Q = w . [obs, scaled action] + b
 LINEAR_CRITIC = {"net_arch": {"pi": [8], "qf": []}}
@@ -49,8 +50,10 @@ def linear_sac(env: gym.Env | str, seed: int, weights: list[tuple[list[float], f
     model = SAC("MlpPolicy", env, policy_kwargs=LINEAR_CRITIC, seed=seed, device="cpu")
     with th.no_grad():
         for q_net, (weight, bias) in zip(model.critic.q_networks, weights, strict=True):
-            q_net[0].weight.copy_(th.tensor([weight]))
-            q_net[0].bias.fill_(bias)
+            layer = q_net.get_submodule("0")
+            assert isinstance(layer, th.nn.Linear)
+            layer.weight.copy_(th.tensor([weight]))
+            layer.bias.fill_(bias)
     return model
 
 
@@ -59,6 +62,7 @@ def test_ood_extractor_flags_a_planted_cluster_and_not_the_distribution() -> Non
     extractor = OODExtractor(
         autoencoder=MCDropoutAutoencoder(hidden_sizes=(16,), mc_samples=20), fit_kwargs={"epochs": 5}, seed=0
     ).fit(*gaussian_pairs(rng, 2000))
+    assert extractor.max_train_variance is not None
     assert extractor.threshold == pytest.approx(10.0 * extractor.max_train_variance)
     held_out = gaussian_pairs(rng, 500)
     cluster = ((15.0 + 0.3 * rng.normal(size=(100, 3))).astype(np.float32), np.ones((100, 1), np.float32))
@@ -94,7 +98,7 @@ def test_q_difference_against_a_hand_computation() -> None:
     obs_mean, obs_std = np.array([0.5, -0.5, 1.0], np.float32), np.array([2.0, 1.0, 4.0], np.float32)
     model_weights = [([1.0, 2.0, 3.0, 4.0], 0.5), ([0.0, -1.0, 1.0, 2.0], -1.0)]
     model = linear_sac("Pendulum-v1", 0, model_weights)
-    model.dataset_transforms = DatasetTransforms(obs_mean, obs_std, reward_scale=2.0).to_dict()
+    model.dataset_transforms = DatasetTransforms(  # type: ignore[attr-defined]obs_mean, obs_std, reward_scale=2.0).to_dict()
     star_weights = [([1.0, 0.0, 0.0, 1.0], 0.0), ([2.0, 0.0, 1.0, -1.0], 1.0)]
     wide_actions = gym.wrappers.RescaleAction(gym.make("Pendulum-v1"), np.float32(-4.0), np.float32(4.0))
     q_star = linear_sac(wide_actions, 1, star_weights)
