@@ -1,0 +1,120 @@
+"""
+The tutorials in notebooks/: every one runs top to bottom with a tiny budget, and the committed files are stripped.
+
+Conventions the runner relies on (each notebook in notebooks/ is picked up by itself):
+
+- the first cell is the title (markdown) and the second a code cell tagged ``parameters`` (papermill's convention)
+  that assigns the budget; the runner inserts a cell after it that overrides the names of ``TINY_BUDGET`` that
+  the parameters cell assigns;
+- the notebook draws at least one inline plot;
+- optionally, its last code cell prints a one-line JSON object, its summary, which ``SUMMARY_CHECKS`` reads.
+"""
+
+import ast
+import json
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted((REPO_ROOT / "notebooks").glob("*.ipynb"))
+# The budget of a notebook run in the test suite
+TINY_BUDGET: dict[str, int] = {"GRADIENT_STEPS": 20, "DETECTOR_EPOCHS": 1, "EVAL_EPISODES": 1}
+CELL_TIMEOUT = 180
+
+
+def parameters_cell(notebook: nbformat.NotebookNode) -> nbformat.NotebookNode:
+    """:return: The second cell, which must be the code cell tagged ``parameters``"""
+    cell = notebook.cells[1]
+    assert cell.cell_type == "code" and "parameters" in cell.metadata.get("tags", []), "cell 2 is not tagged 'parameters'"
+    return cell
+
+
+def assigned_names(source: str) -> set[str]:
+    """:return: The names that top-level assignments of ``source`` bind"""
+    return {
+        target.id
+        for node in ast.parse(source).body
+        if isinstance(node, ast.Assign | ast.AnnAssign)
+        for target in (node.targets if isinstance(node, ast.Assign) else [node.target])
+        if isinstance(target, ast.Name)
+    }
+
+
+def with_tiny_budget(notebook: nbformat.NotebookNode) -> nbformat.NotebookNode:
+    """:return: The notebook with an ``injected-parameters`` cell after its parameters cell"""
+    names = assigned_names(parameters_cell(notebook).source)
+    source = "\n".join(f"{name} = {value!r}" for name, value in TINY_BUDGET.items() if name in names)
+    injected = nbformat.v4.new_code_cell(source, metadata={"tags": ["injected-parameters"]})
+    notebook.cells.insert(2, injected)
+    return notebook
+
+
+def run_notebook(path: Path, work_dir: Path) -> nbformat.NotebookNode:
+    """Execute a notebook in ``work_dir``; a cell error raises nbclient's ``CellExecutionError``."""
+    notebook = with_tiny_budget(nbformat.read(path, as_version=4))
+    client = NotebookClient(
+        notebook, timeout=CELL_TIMEOUT, kernel_name="python3", resources={"metadata": {"path": str(work_dir)}}
+    )
+    client.execute()
+    return notebook
+
+
+def summary(notebook: nbformat.NotebookNode) -> dict[str, Any] | None:
+    """:return: The JSON object the last code cell printed on its last line, or None if it printed none"""
+    last_code_cell = [cell for cell in notebook.cells if cell.cell_type == "code"][-1]
+    text = "".join(output.get("text", "") for output in last_code_cell.outputs if output.output_type == "stream")
+    lines = text.strip().splitlines()
+    if not lines or not lines[-1].startswith("{"):
+        return None
+    return json.loads(lines[-1])
+
+
+def check_quickstart(result: dict[str, Any]) -> None:
+    steps = TINY_BUDGET["GRADIENT_STEPS"]
+    assert result["num_timesteps"] == steps
+    # OfflineEvalCallback evaluated every GRADIENT_STEPS // 5 gradient steps
+    assert result["evaluated_at"] == [steps // 5 * k for k in range(1, 6)]
+    assert math.isfinite(result["normalized_score"])
+    # Logged every gradient step; the calibrated weights are capped at 1 and below it on average
+    assert len(result["weight_mean"]) == steps
+    assert all(0.0 < weight < 1.0 for weight in result["weight_mean"])
+    assert result["max_action_difference"] == 0.0
+
+
+SUMMARY_CHECKS: dict[str, Callable[[dict[str, Any]], None]] = {
+    "01_quickstart": check_quickstart,
+}
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[path.stem for path in NOTEBOOKS])
+def test_notebook_runs(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The kernel inherits the environment: this checkout's package, one thread per kernel, and conftest's
+    # private MINARI_DATASETS_PATH and HF_HUB_OFFLINE (the Pendulum dataset is built there)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(REPO_ROOT), os.environ.get("PYTHONPATH")])))
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    notebook = run_notebook(path, tmp_path)
+    outputs = [output for cell in notebook.cells if cell.cell_type == "code" for output in cell.outputs]
+    assert any("image/png" in output.get("data", {}) for output in outputs), "no inline plot"
+    result = summary(notebook)
+    if path.stem in SUMMARY_CHECKS:
+        assert result is not None, "the last code cell printed no JSON summary"
+        SUMMARY_CHECKS[path.stem](result)
+
+
+def test_notebooks_are_stripped() -> None:
+    assert NOTEBOOKS, "no notebook in notebooks/"
+    for path in NOTEBOOKS:
+        notebook = nbformat.read(path, as_version=4)
+        nbformat.validate(notebook)
+        assert notebook.cells[0].cell_type == "markdown", f"{path.name}: the first cell is not the title"
+        parameters_cell(notebook)
+        for index, cell in enumerate(notebook.cells):
+            if cell.cell_type == "code":
+                assert cell.outputs == [] and cell.execution_count is None, f"{path.name}: cell {index + 1} has outputs"
