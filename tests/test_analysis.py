@@ -98,7 +98,8 @@ def test_q_difference_against_a_hand_computation() -> None:
     obs_mean, obs_std = np.array([0.5, -0.5, 1.0], np.float32), np.array([2.0, 1.0, 4.0], np.float32)
     model_weights = [([1.0, 2.0, 3.0, 4.0], 0.5), ([0.0, -1.0, 1.0, 2.0], -1.0)]
     model = linear_sac("Pendulum-v1", 0, model_weights)
-    model.dataset_transforms = DatasetTransforms(  # type: ignore[attr-defined]obs_mean, obs_std, reward_scale=2.0).to_dict()
+    transforms = DatasetTransforms(obs_mean, obs_std, reward_scale=2.0).to_dict()
+    model.dataset_transforms = transforms  # type: ignore[attr-defined]
     star_weights = [([1.0, 0.0, 0.0, 1.0], 0.0), ([2.0, 0.0, 1.0, -1.0], 1.0)]
     wide_actions = gym.wrappers.RescaleAction(gym.make("Pendulum-v1"), np.float32(-4.0), np.float32(4.0))
     q_star = linear_sac(wide_actions, 1, star_weights)
