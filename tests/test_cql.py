@@ -17,6 +17,8 @@ from sb3_rlad.detectors import DeepSVDD
 from helpers import DETECTOR_FIT, SMALL_SVDD, RecordingDetector, StepCounter, small_net
 
 N_LEARN = 300  # gradient steps of the learning tests
+# E[r] at the data's mean action s @ BEHAVIOUR, s uniform in [-1, 1]^2: -E[(s @ (BEHAVIOUR - BEST))^2]
+DATA_VALUE = -float(((BEHAVIOUR - BEST) ** 2).sum()) / 3
 
 
 def bandit_buffer(noise: float = 0.1, n: int = 2000, seed: int = 0) -> OfflineReplayBuffer:
@@ -70,10 +72,12 @@ def test_cql_stays_on_the_data_where_offline_sac_extrapolates(bandit: OfflineRep
     q_uniform = min_q(model, obs, th.empty(500, 1).uniform_(-1, 1, generator=th.Generator().manual_seed(0)))
     if cql_alpha == 0.0:
         assert policy_error(model, BEST) < 0.03 and policy_error(model, BEHAVIOUR) > 0.2
-        assert abs(q_uniform - q_data) < 0.5
+        assert abs(q_uniform - q_data) < 0.5 and abs(q_data - DATA_VALUE) < 0.2
     else:
         assert policy_error(model, BEHAVIOUR) < 0.01 and policy_error(model, BEST) > 0.3
         assert q_uniform < q_data - 3.0, (q_uniform, q_data)
+        # The data term keeps Q up at the data's actions (without it Q sinks everywhere, to about -5 here)
+        assert q_data > DATA_VALUE - 1.0, q_data
 
 
 def test_behaviour_cloning_warm_start_clones_the_data(bandit: OfflineReplayBuffer) -> None:
