@@ -1,3 +1,3 @@
-from sb3_rlad.bc.bc import BC
+from sb3_rlad.bc.bc import BC, GaussianBC
 
-__all__ = ["BC"]
+__all__ = ["BC", "GaussianBC"]

@@ -1,24 +1,38 @@
-"""Behaviour cloning: a deterministic policy regressed on the dataset's actions, on the offline loop."""
+"""Behaviour cloning on the offline loop: a deterministic (MSE) or a Gaussian (maximum-likelihood) policy."""
 
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import torch as th
-import torch.nn.functional as F
+from gymnasium import spaces
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
+from sb3_rlad.bc.policies import ActorPolicy, DeterministicActor, DeterministicPolicy, GaussianActor, GaussianPolicy
 from sb3_rlad.common.offline import DatasetLike
-from sb3_rlad.rlad_td3 import RLADTD3
+from sb3_rlad.common.rlad import RLADAlgorithm, weighted_mean
+from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.td3_bc.td3_bc import no_weighting
 
 SelfBC = TypeVar("SelfBC", bound="BC")
+SelfGaussianBC = TypeVar("SelfGaussianBC", bound="GaussianBC")
 
 
-class BC(RLADTD3):
+class _OffPolicyHost(OffPolicyAlgorithm):
+    """SB3's off-policy base class with its algorithms' ``_init_setup_model`` argument, as the offline mixin expects."""
+
+    def __init__(self, *args: Any, _init_setup_model: bool = True, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        if _init_setup_model:
+            self._setup_model()
+
+
+class BC(RLADAlgorithm, _OffPolicyHost):
     """
-    Behaviour cloning, the deterministic (MSE) variant: the actor of SB3's TD3 policy (a tanh MLP)
-    regressed on the dataset's actions, ``mean_b (pi(s_b) - a_b)^2``, one Adam step per gradient step.
-    The policy's critic is built (SB3's TD3 policy has one) but never trained nor used; ``predict()``,
-    save/load, callbacks, logging and evaluation are those of every offline algorithm here.
+    Behaviour cloning, the deterministic (MSE) variant: an actor-only policy with TD3's tanh-MLP actor,
+    regressed on the dataset's actions, ``mean_b mean_j (pi(s_b)_j - a_bj)^2``, one Adam step per gradient step.
+    No critic is built. ``predict()``, save/load, callbacks, logging and evaluation are those of every
+    offline algorithm here. :class:`GaussianBC` is the maximum-likelihood variant.
 
     Defaults follow the BC baseline of TD3+BC (Fujimoto & Gu 2021, https://arxiv.org/abs/2106.06860) and
     CORL (Tarasov et al. 2022): Adam learning rate 3e-4, batch 256, 256x256 MLP. This is TD3+BC with alpha=0.
@@ -26,12 +40,20 @@ class BC(RLADTD3):
     :param policy: The policy model to use (MlpPolicy, ...)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param dataset: An ``OfflineReplayBuffer`` or Minari dataset id(s)
-    :param kwargs: TD3's other arguments (seed, device, verbose, tensorboard_log, ...); ``weight_fn`` may only be ``"none"``
+    :param learning_rate: Adam learning rate (a constant or a schedule of the remaining progress)
+    :param batch_size: Minibatch size of each gradient step
+    :param policy_kwargs: Arguments of the policy (``net_arch`` default ``[256, 256]``, ...)
+    :param kwargs: The offline algorithm's other arguments (seed, device, verbose, tensorboard_log, ...);
+        ``weight_fn`` may only be ``"none"``
     """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": DeterministicPolicy}
+    policy: ActorPolicy
+    actor: DeterministicActor | GaussianActor
 
     def __init__(
         self,
-        policy: Any,
+        policy: str | type[ActorPolicy],
         env: Any = None,
         *,
         dataset: DatasetLike | None = None,
@@ -47,20 +69,51 @@ class BC(RLADTD3):
             dataset=dataset,
             learning_rate=learning_rate,
             batch_size=batch_size,
-            policy_kwargs={"net_arch": [256, 256]} if policy_kwargs is None else policy_kwargs,
+            policy_kwargs=policy_kwargs,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box,),
             **kwargs,
         )
 
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._create_aliases()
+
+    def _create_aliases(self) -> None:
+        self.actor = self.policy.actor
+
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         self._n_updates += 1
-        actor_loss = F.mse_loss(self.actor(data.observations), data.actions)
+        actor_loss = self._actor_step(data, None)
+        self.record_update({"actor_loss": actor_loss}, None)
+
+    def _actor_step(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
+        """
+        One actor update on ``mean_b[w_b l(s_b, a_b)]``, ``l`` the actor's per-sample ``cloning_loss``
+        (squared error or negative log-likelihood).
+
+        :param data: The batch
+        :param weights: Detached per-sample weights, shape (batch, 1), or None (plain behaviour cloning)
+        :return: The loss
+        """
+        actor_loss = weighted_mean(self.actor.cloning_loss(data.observations, data.actions), weights)
         self.actor.optimizer.zero_grad()
         actor_loss.backward()
         self.actor.optimizer.step()
-        self.record_update({"actor_loss": actor_loss}, None)
+        return actor_loss
 
+    # Called while the model is set up, before the aliases exist
     def _optimizers(self) -> list[th.optim.Optimizer]:
-        return [self.actor.optimizer]
+        return [self.policy.actor.optimizer]
+
+    def _make_target_updaters(self) -> list[TargetUpdater]:
+        return []
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "actor.optimizer"], []
 
     def learn(
         self: SelfBC,
@@ -71,4 +124,41 @@ class BC(RLADTD3):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfBC:
+        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+
+
+class GaussianBC(BC):
+    """
+    Behaviour cloning, the Gaussian variant: the policy ``N(tanh(mu(s)), diag(std^2))`` of IQL (a learned
+    state-independent log std, see :class:`~sb3_rlad.bc.policies.GaussianActor`) fitted by maximum likelihood,
+    ``mean_b -log pi(a_b|s_b)``. ``predict(deterministic=True)`` gives the mean ``tanh(mu(s))``. It is
+    IQL's policy extraction with every advantage weight 1.
+
+    Defaults as :class:`BC` (Adam 3e-4, batch 256, 256x256 MLP, constant learning rate) and IQL's policy
+    (log std initialised at 0 and clamped to [-5, 2]: ``policy_kwargs`` ``log_std_init``, ``log_std_min``,
+    ``log_std_max``).
+
+    :param policy: The policy model to use (MlpPolicy, ...)
+    :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
+    :param dataset: An ``OfflineReplayBuffer`` or Minari dataset id(s)
+    :param learning_rate: Adam learning rate (a constant or a schedule of the remaining progress)
+    :param batch_size: Minibatch size of each gradient step
+    :param policy_kwargs: Arguments of the policy (``net_arch`` default ``[256, 256]``, log std settings)
+    :param kwargs: The offline algorithm's other arguments (seed, device, verbose, tensorboard_log, ...);
+        ``weight_fn`` may only be ``"none"``
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": GaussianPolicy}
+    policy: GaussianPolicy
+    actor: GaussianActor
+
+    def learn(
+        self: SelfGaussianBC,
+        total_timesteps: int,
+        callback: Any = None,
+        log_interval: int = 1000,
+        tb_log_name: str = "GaussianBC",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfGaussianBC:
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
