@@ -243,6 +243,7 @@ def test_pendulum_grids_are_the_q_function_on_the_angle(tmp_path: Path) -> None:
     expected = np.cos(angle) + 2.0 * np.sin(angle) + 0.5 * velocity + 3.0 * torque / 2.0
     np.testing.assert_allclose(table["q"], expected, rtol=1e-5, atol=1e-5)
     assert set(table.loc[table["grid"] == "action", "value"]) == {-2.0, -1.0, 0.0, 1.0, 2.0}
+    assert table.groupby("grid")["fixed"].unique().to_dict() == {"action": [2.0], "velocity": [1.0]}
     path = plot_pendulum_q(table, tmp_path / "pendulum_q.png")
     assert path.stat().st_size > 5_000 and len(pd.read_csv(path.with_suffix(".csv"))) == len(table)
 

@@ -158,8 +158,8 @@ def pendulum_q_table(
     :param n_points: Grid points per axis
     :param action: Torque of the angle x angular velocity grid
     :param velocity: Angular velocity of the angle x torque grid
-    :return: ``grid, model, angle, value, q``: ``grid`` is ``"velocity"`` (value: the angular velocity,
-        torque ``action``) or ``"action"`` (value: the torque, velocity ``velocity``)
+    :return: ``grid, model, angle, value, fixed, q``: ``grid`` is ``"velocity"`` (value: the angular velocity,
+        fixed: the torque ``action``) or ``"action"`` (value: the torque, fixed: the velocity ``velocity``)
     """
     if n_points < 2:
         raise ValueError(f"n_points must be at least 2, got {n_points}")
@@ -176,7 +176,8 @@ def pendulum_q_table(
         observations = np.stack([np.cos(angle), np.sin(angle), speed], axis=1).astype(np.float32)
         for label, q_function in q_functions.items():
             q = q_function(observations, torque[:, None].astype(np.float32))
-            frames.append(pd.DataFrame({"grid": grid, "model": label, "angle": angle, "value": value, "q": q}))
+            fixed = action if grid == "velocity" else velocity
+            frames.append(pd.DataFrame({"grid": grid, "model": label, "angle": angle, "value": value, "fixed": fixed, "q": q}))
     return pd.concat(frames, ignore_index=True)
 
 
@@ -199,6 +200,7 @@ def plot_pendulum_q(table: pd.DataFrame, path: str | Path) -> Path:
             mesh = axis.pcolormesh(image.columns, image.index, image.to_numpy(), vmin=vmin, vmax=vmax, shading="auto")
             axis.set_title(model if row == 0 else "")
             axis.set_xlabel("angle (rad, 0 = upright)")
-            axis.set_ylabel("angular velocity" if grid == "velocity" else "torque")
+            fixed = rows["fixed"].iloc[0]
+            axis.set_ylabel(f"angular velocity (torque {fixed:g})" if grid == "velocity" else f"torque (velocity {fixed:g})")
         figure.colorbar(mesh, ax=list(axes[row]), label="Q(s, a)")
     return _save(figure, table, path)

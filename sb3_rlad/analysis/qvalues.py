@@ -293,13 +293,13 @@ def q_difference_table(
     frames = []
     for pairs in sets:
         q_star_values = q_star(pairs.observations, pairs.actions)
+        weights = {
+            label: q_function.weights(pairs.observations, pairs.actions)
+            for label, q_function in q_functions.items()
+            if q_function.weighted
+        }
         for label, q_function in q_functions.items():
             source = label if q_function.weighted else reference
-            weights = (
-                np.full(len(pairs), np.nan)
-                if source is None
-                else q_functions[source].weights(pairs.observations, pairs.actions)
-            )
             q_values = q_function(pairs.observations, pairs.actions)
             frames.append(
                 pd.DataFrame(
@@ -309,7 +309,7 @@ def q_difference_table(
                         "q": q_values,
                         "q_star": q_star_values,
                         "q_difference": q_values - q_star_values,
-                        "weight": weights,
+                        "weight": np.full(len(pairs), np.nan) if source is None else weights[source],
                         "weight_source": source or "",
                     }
                 )
