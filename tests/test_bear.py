@@ -13,6 +13,8 @@ from stable_baselines3.common.logger import configure
 from test_baselines import ACTION_SPACE, BEHAVIOUR, BEST, OBS_SPACE, Bandit, bandit_dataset, policy_error
 
 from sb3_rlad.bear import BEAR, RLADBEAR, BehaviourVAE, mmd
+from sb3_rlad.bear.bear import MMDKernel
+from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.detectors import DeepSVDD
 
@@ -56,28 +58,35 @@ def logged(tmp_path: Path) -> list[dict[str, float]]:
 
 
 @pytest.mark.parametrize("kernel", ["laplacian", "gaussian"])
-def test_mmd_matches_a_hand_computation(kernel: str) -> None:
-    x, y = th.tensor([[[0.0], [1.0]]]), th.tensor([[[0.0], [2.0]]])  # one row: samples {0, 1} and {0, 2}
-    # k(a, b) = exp(-d(a, b) / 2) with sigma = 1: d = |a - b| (Laplacian) or (a - b)^2 (Gaussian)
-    k = {"laplacian": lambda d: math.exp(-abs(d) / 2), "gaussian": lambda d: math.exp(-(d**2) / 2)}[kernel]
-    xx = (2 * k(0) + 2 * k(1)) / 4
-    yy = (2 * k(0) + 2 * k(2)) / 4
-    xy = (k(0) + k(2) + k(1) + k(1)) / 4
-    expected = math.sqrt(xx + yy - 2 * xy + 1e-6)
-    assert mmd(x, y, kernel, sigma=1.0).item() == pytest.approx(expected, rel=1e-6)  # type: ignore[arg-type]
+def test_mmd_matches_a_hand_computation(kernel: MMDKernel) -> None:
+    x, y = [(0.0, 0.0), (1.0, 0.0)], [(0.0, 2.0), (3.0, 1.0)]  # one batch row: two 2-D samples each
+
+    def k(a: tuple[float, float], b: tuple[float, float]) -> float:  # sigma = 1
+        if kernel == "laplacian":
+            return math.exp(-(abs(a[0] - b[0]) + abs(a[1] - b[1])) / 2)
+        return math.exp(-((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2) / 2)
+
+    def mean_k(u: list[tuple[float, float]], v: list[tuple[float, float]]) -> float:
+        return sum(k(a, b) for a in u for b in v) / (len(u) * len(v))
+
+    expected = math.sqrt(mean_k(x, x) + mean_k(y, y) - 2 * mean_k(x, y) + 1e-6)
+    assert mmd(th.tensor([x]), th.tensor([y]), kernel, sigma=1.0).item() == pytest.approx(expected, rel=1e-6)
+    assert mmd(th.tensor([x]), th.tensor([y]), kernel, sigma=1.0).item() != pytest.approx(  # the kernels differ here
+        mmd(th.tensor([x]), th.tensor([y]), "gaussian" if kernel == "laplacian" else "laplacian", sigma=1.0).item()
+    )
 
 
 @pytest.mark.parametrize("kernel", ["laplacian", "gaussian"])
-def test_mmd_is_near_zero_for_one_distribution_and_grows_with_the_shift(kernel: str) -> None:
+def test_mmd_is_near_zero_for_one_distribution_and_grows_with_the_shift(kernel: MMDKernel) -> None:
     generator = th.Generator().manual_seed(0)
     x, y = th.randn(2, 1, 300, 2, generator=generator)
-    same = mmd(x, x.clone(), kernel, sigma=1.0)  # type: ignore[arg-type]
+    same = mmd(x, x.clone(), kernel, sigma=1.0)
     assert same.item() == pytest.approx(1e-3, rel=1e-3)  # sqrt of the 1e-6 floor
-    distances = [mmd(x, y + shift, kernel, sigma=1.0).item() for shift in (0.0, 0.5, 1.0, 3.0)]  # type: ignore[arg-type]
+    distances = [mmd(x, y + shift, kernel, sigma=1.0).item() for shift in (0.0, 0.5, 1.0, 3.0)]
     assert distances[0] < 0.15
     assert distances == sorted(distances) and distances[-1] > 5 * distances[0]
     # One value per batch row: rows are independent
-    batch = mmd(th.cat([x, x]), th.cat([y, y + 3.0]), kernel, sigma=1.0)  # type: ignore[arg-type]
+    batch = mmd(th.cat([x, x]), th.cat([y, y + 3.0]), kernel, sigma=1.0)
     np.testing.assert_allclose(batch.numpy(), [distances[0], distances[-1]], rtol=1e-5)
 
 
@@ -130,6 +139,32 @@ def test_bear_stays_in_the_data_support_and_its_multiplier_reacts(tmp_path: Path
     rows, behaviour_error, best_error = results["loose"]
     assert rows[-1]["train/lagrange"] < 0.1
     assert behaviour_error > 0.2 and best_error < 0.2, (behaviour_error, best_error)
+
+
+def test_target_mixes_the_ensemble_and_bootstraps_from_the_best_sample() -> None:
+    """y = r + gamma (1 - d) (max_i [lambda min_j Q_j(s', a'_i) + (1 - lambda) max_j Q_j(s', a'_i)] - alpha log pi(a'*|s'))."""
+    model = make(BEAR, transitions_dataset(), ent_coef=0.1, gamma=0.9)
+    model.critic_target = lambda obs, actions: (actions, -2 * actions)  # two critics that disagree in sign
+    data = model.dataset.sample(8)
+    th.manual_seed(0)
+    target, next_action = model._target(data)
+    th.manual_seed(0)
+    actions, log_prob = actor_log_prob(model.actor, data.next_observations.repeat_interleave(4, dim=0))
+    q_values = th.stack([actions, -2 * actions]).view(2, 8, 4)
+    mixed = 0.75 * q_values.min(dim=0).values + 0.25 * q_values.max(dim=0).values
+    value, best = mixed.max(dim=1)
+    rows = th.arange(8)
+    expected = data.rewards + 0.9 * (1 - data.dones) * (value - 0.1 * log_prob.view(8, 4)[rows, best]).unsqueeze(1)
+    th.testing.assert_close(target, expected)
+    th.testing.assert_close(next_action, actions.view(8, 4, 1)[rows, best])
+    assert (best != 0).any()  # the best sample is not simply the first one
+
+
+@pytest.mark.parametrize(("threshold", "log_init", "bound"), [(100.0, -4.99, -5.0), (-1.0, 9.99, 10.0)])
+def test_lagrange_multiplier_is_clipped(threshold: float, log_init: float, bound: float) -> None:
+    model = make(BEAR, bandit_dataset(noise=0.3, n=300), mmd_threshold=threshold, lagrange_init=math.exp(log_init),
+                 lagrange_learning_rate=0.1).learn(3)  # fmt: skip
+    assert model.log_lagrange.item() == bound
 
 
 def test_warm_start_trains_the_actor_on_the_mmd_only() -> None:
