@@ -88,8 +88,36 @@ def check_quickstart(result: dict[str, Any]) -> None:
     assert result["max_action_difference"] == 0.0
 
 
+def check_detectors(result: dict[str, Any]) -> None:
+    for detector, aurocs in result["auroc"].items():
+        assert set(aurocs) == {"random", "noisy", "other"}
+        assert all(0.0 <= auroc <= 1.0 for auroc in aurocs.values())
+        # The full-force policy's pairs are far from random-policy data, even after one epoch
+        assert aurocs["other"] > 0.75, detector
+    weights = {(row["detector"], row["weighting"]): row for row in result["weights"]}
+    for detector in result["auroc"]:
+        default = weights[detector, "calibrated, w_max=1 (default)"]
+        assert default["held-out max"] <= 1.0
+        assert default["other mean"] < default["held-out mean"]
+        assert weights[detector, "calibrated, w_max=2"]["held-out max"] <= 2.0
+        assert weights[detector, "calibrated, no cap"]["held-out max"] > 1.0
+
+
+def check_extending(result: dict[str, Any]) -> None:
+    # The detector registered in the notebook, fitted by name, saved and loaded back as its own class
+    assert result["loaded_detector"] == "Autoencoder"
+    assert result["score_difference"] == 0.0
+    assert 0.0 < result["bootstrap_weight"] < 1.0
+    algorithms = {"RLADSAC", "RLADTD3", "RLADTQC"}
+    assert result["num_timesteps"] == dict.fromkeys(algorithms, TINY_BUDGET["GRADIENT_STEPS"])
+    assert result["shares_detector"] == dict.fromkeys(algorithms, True)
+    assert all(math.isfinite(score) for score in result["normalized_score"].values())
+
+
 SUMMARY_CHECKS: dict[str, Callable[[dict[str, Any]], None]] = {
     "01_quickstart": check_quickstart,
+    "02_detectors": check_detectors,
+    "04_extending": check_extending,
 }
 
 
