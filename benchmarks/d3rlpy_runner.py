@@ -9,11 +9,11 @@ so it never shares the project's environment); it imports d3rlpy, numpy and torc
 ``SPEC.json`` (written by ``peers.py``): ``dataset`` (the ``.npz``: ``observations, actions, rewards,
 terminals, timeouts`` in d3rlpy's ``MDPDataset`` layout, plus ``n_transitions``), ``config`` (a d3rlpy
 config class, ``"TD3PlusBCConfig"``), ``kwargs`` (its arguments; a ``*encoder_factory`` is given as a list
-of hidden units), ``steps``, ``seed``, ``threads`` and ``output`` (a folder). The runner builds the
-``MDPDataset``, checks that it holds exactly ``n_transitions`` transitions, builds the networks, then
-times ``fit(n_steps=steps)`` alone (one epoch, no logging, no evaluation) and writes ``policy.pt``
-(``save_policy``: TorchScript of the greedy policy) and ``result.json`` (``steps_per_s``, ``seconds``,
-``transition_count``, ``d3rlpy_version``) in ``output``.
+of hidden units, an ``*optim_factory`` as ``{"cosine_t_max": n}``), ``steps``, ``seed``, ``threads`` and
+``output`` (a folder). The runner builds the ``MDPDataset``, checks that it holds exactly ``n_transitions``
+transitions, builds the networks, then times ``fit(n_steps=steps)`` alone (one epoch, no logging, no
+evaluation) and writes ``policy.pt`` (``save_policy``: TorchScript of the greedy policy) and ``result.json``
+(``steps_per_s``, ``seconds``, ``transition_count``, ``d3rlpy_version``) in ``output``.
 """
 
 import json
@@ -28,17 +28,26 @@ import numpy as np
 import torch as th
 
 
+def make_argument(key: str, value: Any) -> Any:
+    """
+    :return: A config argument: an ``*encoder_factory`` given as hidden units is a ReLU MLP, an ``*optim_factory``
+        given as ``{"cosine_t_max": n}`` is Adam with a cosine decay to 0 over n steps; anything else as it is
+    """
+    if key.endswith("encoder_factory"):
+        return d3rlpy.models.VectorEncoderFactory(hidden_units=list(value))
+    if key.endswith("optim_factory"):
+        schedule = d3rlpy.optimizers.CosineAnnealingLRFactory(T_max=value["cosine_t_max"])
+        return d3rlpy.optimizers.AdamFactory(lr_scheduler_factory=schedule)
+    return value
+
+
 def make_config(name: str, kwargs: dict[str, Any]) -> Any:
     """
     :param name: A config class of ``d3rlpy.algos``
-    :param kwargs: Its arguments; each ``*encoder_factory`` is a list of hidden units (ReLU MLP)
+    :param kwargs: Its arguments, see :func:`make_argument`
     :return: The config
     """
-    arguments = {
-        key: d3rlpy.models.VectorEncoderFactory(hidden_units=list(value)) if key.endswith("encoder_factory") else value
-        for key, value in kwargs.items()
-    }
-    return getattr(d3rlpy.algos, name)(**arguments)
+    return getattr(d3rlpy.algos, name)(**{key: make_argument(key, value) for key, value in kwargs.items()})
 
 
 def load_dataset(path: Path) -> d3rlpy.dataset.MDPDataset:

@@ -31,8 +31,15 @@ project's tables; with one seed that spread is a point); ``speed`` is our steps/
 
 Differences that remain (the rest is matched):
 
-- d3rlpy samples a batch transition by transition in Python, ours is one tensor ``index_select``.
+- Everywhere: d3rlpy samples a batch transition by transition in Python (ours: one tensor ``index_select``);
+  d3rlpy updates the critic before the actor, SB3's SAC-based algorithms update the entropy coefficient first.
 - BC, TD3BC: none in the losses or networks (256x256 ReLU MLPs, tanh deterministic actor, Adam).
+- CQL: without ``backup_entropy`` d3rlpy's target uses the policy's mean action at s' (ours: a sampled one);
+  the fixed-alpha variant is d3rlpy's Lagrange one with alpha' frozen at 1 (``alpha_learning_rate=0``).
+  A ``bc_steps`` warm start has no counterpart (refused).
+- IQL: the same losses; d3rlpy's Gaussian log-likelihood is of an unsquashed normal around tanh(mean), as ours.
+- BEAR: d3rlpy's entropy coefficient is a learned temperature; ``ent_coef=0`` maps to its reproduction's
+  fixed 1e-20. The log Lagrange bounds (-5, 10) and the VAE latent size (2 x action_dim) are fixed there.
 
 d3rlpy runs in its own virtual environment (``--venv``, default ``benchmarks/.venv-d3rlpy``), created on
 first use with the local CPU torch first, then d3rlpy 2.8.1 (it pins gymnasium 1.0.0), h5py and numpy
@@ -113,18 +120,106 @@ def bc_config(hyperparams: dict[str, Any]) -> tuple[str, dict[str, Any]]:
 def td3_bc_config(hyperparams: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     """:return: d3rlpy's ``TD3PlusBCConfig`` matching our ``td3_bc``"""
     return "TD3PlusBCConfig", {
+        **common_kwargs(hyperparams),
         "actor_learning_rate": learning_rate(hyperparams),
         "critic_learning_rate": learning_rate(hyperparams),
-        "batch_size": hyperparams["batch_size"],
-        "gamma": hyperparams["gamma"],
-        "tau": hyperparams["tau"],
-        "n_critics": (hyperparams.get("policy_kwargs") or {}).get("n_critics", 2),
         "target_smoothing_sigma": hyperparams["target_policy_noise"],
         "target_smoothing_clip": hyperparams["target_noise_clip"],
         "alpha": hyperparams["alpha"],
         "update_actor_interval": hyperparams["policy_delay"],
+    }
+
+
+def common_kwargs(hyperparams: dict[str, Any]) -> dict[str, Any]:
+    """:return: The arguments every actor-critic config of d3rlpy shares with ours"""
+    return {
+        "batch_size": hyperparams["batch_size"],
+        "gamma": hyperparams["gamma"],
+        "tau": hyperparams["tau"],
+        "n_critics": (hyperparams.get("policy_kwargs") or {}).get("n_critics", 2),
         "actor_encoder_factory": hidden_units(hyperparams, "pi"),
         "critic_encoder_factory": hidden_units(hyperparams, "qf"),
+    }
+
+
+def temperature(hyperparams: dict[str, Any], learning_rate_key: str) -> dict[str, float]:
+    """
+    :param hyperparams: Resolved hyperparameters of a SAC-based algorithm
+    :param learning_rate_key: The key of the entropy coefficient's learning rate
+    :return: d3rlpy's ``initial_temperature`` and ``temp_learning_rate`` for SB3's ``ent_coef``: ``"auto"``
+        (``"auto_0.1"``) is learned from 1 (0.1), a number is fixed (0 as d3rlpy's reproductions: 1e-20)
+    """
+    if hyperparams.get("target_entropy", "auto") != "auto" or hyperparams.get("target_update_interval", 1) != 1:
+        raise ValueError("target_entropy must be 'auto' and target_update_interval 1 (d3rlpy's fixed choices)")
+    ent_coef = hyperparams["ent_coef"]
+    if isinstance(ent_coef, str) and ent_coef.startswith("auto"):
+        initial = float(ent_coef.removeprefix("auto_")) if "_" in ent_coef else 1.0
+        return {"initial_temperature": initial, "temp_learning_rate": learning_rate(hyperparams, learning_rate_key)}
+    return {"initial_temperature": max(float(ent_coef), 1e-20), "temp_learning_rate": 0.0}
+
+
+def cql_config(hyperparams: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """:return: d3rlpy's ``CQLConfig`` matching our ``cql`` (fixed alpha or the Lagrange variant)"""
+    if hyperparams["bc_steps"]:
+        raise ValueError("bc_steps > 0 (a behaviour-cloning warm start) has no d3rlpy counterpart")
+    lagrange = hyperparams["lagrange_threshold"] is not None
+    return "CQLConfig", {
+        **common_kwargs(hyperparams),
+        **temperature(hyperparams, "actor_learning_rate"),
+        "actor_learning_rate": learning_rate(hyperparams, "actor_learning_rate"),
+        "critic_learning_rate": learning_rate(hyperparams),
+        "conservative_weight": hyperparams["cql_alpha"],
+        "n_action_samples": hyperparams["cql_n_actions"],
+        "soft_q_backup": hyperparams["backup_entropy"],
+        # Fixed variant: alpha' stays 1 (its threshold then only shifts the loss); Lagrange: log alpha' starts at 1
+        "alpha_learning_rate": learning_rate(hyperparams) if lagrange else 0.0,
+        "initial_alpha": float(np.e) if lagrange else 1.0,
+        "alpha_threshold": hyperparams["lagrange_threshold"] if lagrange else 0.0,
+    }
+
+
+def iql_config(hyperparams: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """:return: d3rlpy's ``IQLConfig`` matching our ``iql`` (the actor's cosine decay over the run included)"""
+    schedule = hyperparams["actor_lr_schedule"]
+    if schedule not in ("cosine", "constant"):
+        raise ValueError(f"actor_lr_schedule must be 'cosine' or 'constant', got {schedule!r}")
+    kwargs = common_kwargs(hyperparams)
+    kwargs.update(
+        actor_learning_rate=learning_rate(hyperparams),
+        critic_learning_rate=learning_rate(hyperparams),
+        value_encoder_factory=kwargs["critic_encoder_factory"],
+        expectile=hyperparams["expectile"],
+        weight_temp=hyperparams["beta"],
+        max_weight=hyperparams["max_weight"],
+    )
+    if schedule == "cosine":
+        kwargs["actor_optim_factory"] = {"cosine_t_max": hyperparams["n_timesteps"]}
+    return "IQLConfig", kwargs
+
+
+def bear_config(hyperparams: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """:return: d3rlpy's ``BEARConfig`` matching our ``bear``"""
+    policy_kwargs = hyperparams.get("policy_kwargs") or {}
+    if tuple(hyperparams["log_lagrange_bounds"]) != (-5.0, 10.0) or policy_kwargs.get("vae_latent_dim") is not None:
+        raise ValueError("log_lagrange_bounds must be (-5, 10) and vae_latent_dim None (d3rlpy's fixed choices)")
+    return "BEARConfig", {
+        **common_kwargs(hyperparams),
+        **temperature(hyperparams, "learning_rate"),
+        "actor_learning_rate": learning_rate(hyperparams, "actor_learning_rate"),
+        "critic_learning_rate": learning_rate(hyperparams),
+        "imitator_learning_rate": learning_rate(hyperparams, "vae_learning_rate"),
+        "imitator_encoder_factory": list(policy_kwargs.get("vae_net_arch", [750, 750])),
+        "alpha_learning_rate": learning_rate(hyperparams, "lagrange_learning_rate"),
+        "initial_alpha": hyperparams["lagrange_init"],
+        "alpha_threshold": hyperparams["mmd_threshold"],
+        "lam": hyperparams["ensemble_lambda"],
+        "n_action_samples": policy_kwargs.get("n_eval_samples", 100),
+        "n_target_samples": hyperparams["n_target_samples"],
+        "n_mmd_action_samples": hyperparams["n_mmd_samples"],
+        "mmd_kernel": hyperparams["mmd_kernel"],
+        "mmd_sigma": hyperparams["mmd_sigma"],
+        "vae_kl_weight": hyperparams["vae_kl_weight"],
+        "warmup_steps": hyperparams["warmup_steps"],
     }
 
 
@@ -132,6 +227,9 @@ def td3_bc_config(hyperparams: dict[str, Any]) -> tuple[str, dict[str, Any]]:
 D3RLPY_CONFIGS: dict[str, Callable[[dict[str, Any]], tuple[str, dict[str, Any]]]] = {
     "bc": bc_config,
     "td3_bc": td3_bc_config,
+    "cql": cql_config,
+    "iql": iql_config,
+    "bear": bear_config,
 }
 
 

@@ -159,3 +159,20 @@ def test_unregistered_algorithms_are_skipped_with_a_note(capsys: pytest.CaptureF
     assert peers.registered(["td3_bc", "not_there", "rlad_sac"]) == ["td3_bc"]
     out = capsys.readouterr().out
     assert "Skipping not_there: not registered" in out and "Skipping rlad_sac: no d3rlpy counterpart" in out
+
+
+def test_sac_based_configs_map_the_entropy_and_the_conservative_coefficients() -> None:
+    cql = {"batch_size": 256, "gamma": 0.99, "tau": 0.005, "policy_kwargs": None, "ent_coef": "auto_0.1",
+           "learning_rate": 3e-4, "actor_learning_rate": 3e-5, "cql_alpha": 5.0, "cql_n_actions": 10,
+           "backup_entropy": False, "bc_steps": 0, "lagrange_threshold": None}  # fmt: skip
+    _, fixed = peers.cql_config(cql)
+    assert fixed["conservative_weight"] == 5.0 and fixed["alpha_learning_rate"] == 0.0 and fixed["initial_alpha"] == 1.0
+    assert fixed["initial_temperature"] == 0.1 and fixed["temp_learning_rate"] == 3e-5
+    _, lagrange = peers.cql_config({**cql, "lagrange_threshold": 5.0, "ent_coef": 0.0})
+    assert lagrange["alpha_threshold"] == 5.0 and lagrange["alpha_learning_rate"] == 3e-4
+    assert lagrange["initial_alpha"] == pytest.approx(np.e)  # log alpha' starts at 1
+    assert lagrange["initial_temperature"] == 1e-20 and lagrange["temp_learning_rate"] == 0.0  # no entropy term
+    with pytest.raises(ValueError, match="bc_steps"):
+        peers.cql_config({**cql, "bc_steps": 10})
+    with pytest.raises(ValueError, match="target_entropy"):
+        peers.cql_config({**cql, "target_entropy": -1.0})
