@@ -1,4 +1,4 @@
-"""BC and TD3BC: learning tests with known answers, save/load, and no env steps during offline learn()."""
+"""BC, GaussianBC and TD3BC: learning tests with known answers, save/load, and no env steps during offline learn()."""
 
 from pathlib import Path
 from typing import Any
@@ -9,6 +9,7 @@ import pytest
 import torch as th
 
 from sb3_rlad import BC, TD3BC, OfflineReplayBuffer
+from sb3_rlad.bc import GaussianBC
 
 from helpers import StepCounter, small_net
 
@@ -34,10 +35,14 @@ class Bandit(gym.Env):
         return self._obs, reward, True, False, {}
 
 
-def bandit_dataset(noise: float, n: int = 4000, seed: int = 0) -> OfflineReplayBuffer:
+def bandit_dataset(noise: float, n: int = 4000, seed: int = 0, good_fraction: float = 0.0) -> OfflineReplayBuffer:
+    """Bandit data: actions s @ BEHAVIOUR + noise, or s @ BEST + noise for a ``good_fraction`` of them."""
     rng = np.random.default_rng(seed)
     obs = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
-    actions = np.clip(obs @ BEHAVIOUR + noise * rng.normal(size=(n, 1)), -1, 1).astype(np.float32)
+    centres = obs @ BEHAVIOUR
+    if good_fraction > 0:
+        centres = np.where(rng.random((n, 1)) < good_fraction, obs @ BEST, centres)
+    actions = np.clip(centres + noise * rng.normal(size=(n, 1)), -1, 1).astype(np.float32)
     return OfflineReplayBuffer.from_arrays(
         observations=obs, actions=actions, rewards=-((actions - obs @ BEST) ** 2).sum(axis=1),
         next_observations=obs, terminations=np.ones(n, bool), truncations=np.zeros(n, bool),
@@ -53,8 +58,8 @@ def policy_error(model: Any, target: np.ndarray) -> float:
 
 
 def make(algo: type, dataset: OfflineReplayBuffer, env: gym.Env | None = None, **kwargs: Any) -> Any:
-    return algo("MlpPolicy", env or Bandit(), dataset=dataset, batch_size=256, learning_rate=1e-3, seed=0,
-                device="cpu", policy_kwargs=small_net(), **kwargs)  # fmt: skip
+    settings = {"batch_size": 256, "learning_rate": 1e-3, "seed": 0, "device": "cpu", "policy_kwargs": small_net()}
+    return algo("MlpPolicy", env or Bandit(), dataset=dataset, **(settings | kwargs))
 
 
 def test_bc_recovers_a_linear_behaviour() -> None:
@@ -64,6 +69,19 @@ def test_bc_recovers_a_linear_behaviour() -> None:
     error = policy_error(model, BEHAVIOUR)
     assert error < 0.02 * untrained and error < 2e-3, (untrained, error)
     assert policy_error(model, BEST) > 0.1  # it clones the data, not the reward's optimum
+    # The policy is the actor alone: no critic is built
+    assert sum(p.numel() for p in model.policy.parameters()) == sum(p.numel() for p in model.actor.parameters())
+
+
+def test_gaussian_bc_recovers_the_behaviour_mean_and_std() -> None:
+    model = make(GaussianBC, bandit_dataset(noise=0.1), learning_rate=3e-3)
+    model.learn(1000)
+    assert policy_error(model, BEHAVIOUR) < 2e-3
+    assert model.actor.clamped_log_std().exp().item() == pytest.approx(0.1, rel=0.15)
+    obs = np.random.default_rng(1).uniform(-1, 1, (2000, 2)).astype(np.float32)
+    sampled, _ = model.predict(obs, deterministic=False)
+    assert np.std(sampled - obs @ BEHAVIOUR) == pytest.approx(0.1, rel=0.15)
+    assert sum(p.numel() for p in model.policy.parameters()) == sum(p.numel() for p in model.actor.parameters())
 
 
 @pytest.mark.parametrize(("alpha", "follows", "ignores"), [(1e4, BEST, BEHAVIOUR), (1e-6, BEHAVIOUR, BEST)])
@@ -85,7 +103,7 @@ def test_td3bc_defaults_are_the_papers() -> None:
         TD3BC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5), device="cpu", weight_fn="inverse")
 
 
-@pytest.mark.parametrize("algo", [BC, TD3BC])
+@pytest.mark.parametrize("algo", [BC, GaussianBC, TD3BC])
 def test_learn_never_steps_the_env_and_save_load_round_trips(algo: type[BC] | type[TD3BC], tmp_path: Path) -> None:
     env = StepCounter(Bandit())
     dataset = bandit_dataset(noise=0.5, n=500)
