@@ -63,7 +63,8 @@ class RLADCQL(RLADSAC):
     actions, critic learning rate 3e-4, actor (and entropy coefficient) learning rate 3e-5, batch 256, tau 0.005,
     gamma 0.99, automatic entropy tuning with target entropy -action_dim (SB3's "auto"), no entropy in the
     backup, no behaviour-cloning warm start (``bc_steps`` 0; the authors' script uses 40000 and notes it makes
-    little difference), fixed alpha (CORL's Adroit configs use the Lagrange variant, alpha_cql 1, tau 5).
+    little difference), fixed alpha (CORL's Adroit configs use the Lagrange variant, alpha_cql 1, tau 5). The
+    authors' MuJoCo script differs: Lagrange with tau 5 and alpha_cql 1, actor learning rate 1e-4.
     Observations normalized with the dataset's mean and std, as CORL does, are a dataset transform: a dataset
     given here as Minari id(s) is loaded with ``normalize_observations=True``.
 
@@ -197,10 +198,10 @@ class RLADCQL(RLADSAC):
         bellman_loss, logs = super()._critic_loss(data, current_q_values, target_q_values, weights)
         gaps = self.conservative_gaps(data, current_q_values)
         logs["cql_gap"] = gaps.mean()
-        coefficient = th.as_tensor(self.cql_alpha, device=self.device)
+        coefficient: float | th.Tensor = self.cql_alpha
         if self.lagrange_threshold is not None:
             alpha_prime, logs["alpha_prime_loss"] = self._lagrange_step(gaps.detach().mean())
-            coefficient = coefficient * alpha_prime
+            coefficient = self.cql_alpha * alpha_prime
             logs["alpha_prime"] = alpha_prime
         return bellman_loss + 0.5 * coefficient * gaps.sum(), logs
 
