@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from test_baselines import ACTION_SPACE, BEHAVIOUR, BEST, OBS_SPACE, Bandit, policy_error
 
@@ -223,3 +224,15 @@ def test_rlad_cql_save_load_round_trip(bandit: OfflineReplayBuffer, svdd: DeepSV
     assert (loaded.cql_alpha, loaded.cql_n_actions, loaded.actor_learning_rate) == (10.0, 4, 1e-3)
     loaded.learn(3, reset_num_timesteps=False)
     assert loaded.num_timesteps == 8 and loaded._n_updates == 8
+
+
+def test_update_statistics_are_logged(bandit: OfflineReplayBuffer, tmp_path: Path) -> None:
+    model = make(CQL, bandit, lagrange_threshold=1.0)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(10, log_interval=10)
+    header, row = (tmp_path / "progress.csv").read_text().splitlines()
+    values = dict(zip(header.split(","), map(float, row.split(",")), strict=True))
+    for key in ("critic_loss", "actor_loss", "cql_gap", "alpha_prime_loss", "mean_q", "ent_coef", "ent_coef_loss"):
+        assert math.isfinite(values[f"train/{key}"]), key
+    assert values["train/alpha_prime"] == pytest.approx(math.e, rel=0.01)  # ten steps of 1e-3 from log alpha' = 1
+    assert values["train/cql_gap"] > 0 and (values["train/learning_rate"], values["train/actor_learning_rate"]) == (1e-3, 1e-3)
