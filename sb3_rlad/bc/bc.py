@@ -19,10 +19,46 @@ SelfGaussianBC = TypeVar("SelfGaussianBC", bound="GaussianBC")
 
 
 class _OffPolicyHost(OffPolicyAlgorithm):
-    """SB3's off-policy base class with its algorithms' ``_init_setup_model`` argument, as the offline mixin expects."""
+    """
+    SB3's off-policy base class as the host of the offline mixin: a continuous-action algorithm without gSDE,
+    with ``_init_setup_model``. Its arguments end the list the zoo config reads (there is no ``**kwargs``).
+    """
 
-    def __init__(self, *args: Any, _init_setup_model: bool = True, **kwargs: Any):
-        super().__init__(*args, **kwargs)
+    def __init__(
+        self,
+        policy: str | type[BasePolicy],
+        env: Any,
+        learning_rate: float | Schedule,
+        batch_size: int,
+        *,
+        policy_kwargs: dict[str, Any] | None = None,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        device: th.device | str = "auto",
+        seed: int | None = None,
+        learning_starts: int,
+        train_freq: int,
+        gradient_steps: int,
+        buffer_size: int,
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            policy_kwargs=policy_kwargs,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box,),
+        )
         if _init_setup_model:
             self._setup_model()
 
@@ -70,8 +106,6 @@ class BC(RLADAlgorithm, _OffPolicyHost):
             learning_rate=learning_rate,
             batch_size=batch_size,
             policy_kwargs=policy_kwargs,
-            sde_support=False,
-            supported_action_spaces=(spaces.Box,),
             **kwargs,
         )
 

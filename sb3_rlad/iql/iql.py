@@ -122,11 +122,12 @@ class IQL(GaussianBC):
             dataset=dataset,
             learning_rate=learning_rate,
             batch_size=batch_size,
-            tau=tau,
-            gamma=gamma,
             policy_kwargs=policy_kwargs,
             **kwargs,
         )
+        # After the host: it leaves them at SB3's defaults (behaviour cloning has no critic to discount or track)
+        self.tau = tau
+        self.gamma = gamma
 
     def _create_aliases(self) -> None:
         super()._create_aliases()
