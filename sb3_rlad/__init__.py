@@ -1,9 +1,11 @@
 import os
 
 from sb3_rlad.bc import BC
+from sb3_rlad.bear import BEAR, RLADBEAR
 from sb3_rlad.common.offline import OfflineSAC, OfflineTD3
 from sb3_rlad.common.offline_buffer import DatasetStatistics, DatasetTransforms, OfflineReplayBuffer
 from sb3_rlad.common.reference_scores import ReferenceScores
+from sb3_rlad.cql import CQL, RLADCQL
 from sb3_rlad.rlad_crossq import RLADCrossQ
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
@@ -17,6 +19,10 @@ with open(version_file) as file_handler:
 
 __all__ = [
     "BC",
+    "BEAR",
+    "CQL",
+    "RLADBEAR",
+    "RLADCQL",
     "RLADSAC",
     "RLADTD3",
     "RLADTQC",

@@ -111,7 +111,7 @@ def test_zoo_configs_cover_the_paper_tasks(algo: str) -> None:
     assert mujoco["n_timesteps"] == 1_000_000
     assert mujoco["dataset"] == ["mini-d4rl/hopper/medium-v0", "mini-d4rl/hopper/expert-v0"]
     if algo != "rlad_crossq":  # CrossQ keeps its own architecture and learning rate
-        assert mujoco["learning_rate"] == 3e-4 and mujoco["policy_kwargs"] == {"net_arch": [256, 256]}
+        assert mujoco["learning_rate"] == 3e-4 and mujoco["policy_kwargs"]["net_arch"] == [256, 256]
 
 
 def test_train_writes_a_complete_run_and_evaluate_reads_it(conf: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

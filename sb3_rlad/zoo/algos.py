@@ -1,7 +1,9 @@
 """The algorithms the command-line tools know, by the name used in ``--algo`` and in ``zoo_configs/<name>.yml``."""
 
 from sb3_rlad.bc import BC
+from sb3_rlad.bear import BEAR, RLADBEAR
 from sb3_rlad.common.offline import OfflineAlgorithm, OfflineSAC, OfflineTD3
+from sb3_rlad.cql import CQL, RLADCQL
 from sb3_rlad.rlad_crossq import RLADCrossQ
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
@@ -14,8 +16,12 @@ ALGOS: dict[str, type[OfflineAlgorithm]] = {
     "rlad_td3": RLADTD3,
     "rlad_tqc": RLADTQC,
     "rlad_crossq": RLADCrossQ,
+    "rlad_cql": RLADCQL,
+    "rlad_bear": RLADBEAR,
     "sac": OfflineSAC,
     "td3": OfflineTD3,
     "td3_bc": TD3BC,
     "bc": BC,
+    "cql": CQL,
+    "bear": BEAR,
 }
