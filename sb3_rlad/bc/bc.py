@@ -22,6 +22,21 @@ class _OffPolicyHost(OffPolicyAlgorithm):
     """
     SB3's off-policy base class as the host of the offline mixin: a continuous-action algorithm without gSDE,
     with ``_init_setup_model``. Its arguments end the list the zoo config reads (there is no ``**kwargs``).
+
+    :param policy: The policy model to use
+    :param env: The environment
+    :param learning_rate: Learning rate (a constant or a schedule of the remaining progress)
+    :param batch_size: Minibatch size of each gradient step
+    :param policy_kwargs: Arguments of the policy
+    :param tensorboard_log: TensorBoard log folder (None: no logging)
+    :param verbose: Verbosity level
+    :param device: PyTorch device
+    :param seed: Seed of the random generators
+    :param learning_starts: The offline loop's value (0)
+    :param train_freq: The offline loop's value (1)
+    :param gradient_steps: The offline loop's value (0: it runs the gradient step itself)
+    :param buffer_size: The offline loop's value (the dataset is the buffer)
+    :param _init_setup_model: Whether to build the networks at construction
     """
 
     def __init__(
