@@ -1,11 +1,12 @@
 import os
 
-from sb3_rlad.bc import BC
+from sb3_rlad.bc import BC, GaussianBC
 from sb3_rlad.bear import BEAR, RLADBEAR
 from sb3_rlad.common.offline import OfflineSAC, OfflineTD3
 from sb3_rlad.common.offline_buffer import DatasetStatistics, DatasetTransforms, OfflineReplayBuffer
 from sb3_rlad.common.reference_scores import ReferenceScores
 from sb3_rlad.cql import CQL, RLADCQL
+from sb3_rlad.iql import IQL
 from sb3_rlad.rlad_crossq import RLADCrossQ
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
@@ -21,6 +22,7 @@ __all__ = [
     "BC",
     "BEAR",
     "CQL",
+    "IQL",
     "RLADBEAR",
     "RLADCQL",
     "RLADSAC",
@@ -29,6 +31,7 @@ __all__ = [
     "TD3BC",
     "DatasetStatistics",
     "DatasetTransforms",
+    "GaussianBC",
     "OfflineReplayBuffer",
     "OfflineSAC",
     "OfflineTD3",

@@ -7,7 +7,7 @@
 # Where the values come from:
 # - The BC baseline of TD3+BC (Fujimoto & Gu 2021, arXiv:2106.06860) and CORL (Tarasov et al. 2022):
 #   1M gradient steps, batch 256, Adam learning rate 3e-4, 256x256 MLP, observations normalized with the
-#   dataset's mean and std (dataset_kwargs normalize_observations). gamma and tau are unused by BC.
+#   dataset's mean and std (dataset_kwargs normalize_observations). BC has no critic: no gamma, tau.
 # - Pendulum (the embedded random-policy dataset): 20000 steps and learning rate 1e-3 as td3.yml's entry.
 # Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset.
 

@@ -1,9 +1,10 @@
 """The algorithms the command-line tools know, by the name used in ``--algo`` and in ``zoo_configs/<name>.yml``."""
 
-from sb3_rlad.bc import BC
+from sb3_rlad.bc import BC, GaussianBC
 from sb3_rlad.bear import BEAR, RLADBEAR
 from sb3_rlad.common.offline import OfflineAlgorithm, OfflineSAC, OfflineTD3
 from sb3_rlad.cql import CQL, RLADCQL
+from sb3_rlad.iql import IQL
 from sb3_rlad.rlad_crossq import RLADCrossQ
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
@@ -22,6 +23,8 @@ ALGOS: dict[str, type[OfflineAlgorithm]] = {
     "td3": OfflineTD3,
     "td3_bc": TD3BC,
     "bc": BC,
+    "gaussian_bc": GaussianBC,
+    "iql": IQL,
     "cql": CQL,
     "bear": BEAR,
 }
