@@ -3,8 +3,10 @@
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch as th
 
+from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.detectors import DeepSVDD
 
 # A detector small and quick enough for tests, and how to fit it
@@ -35,3 +37,53 @@ class RecordingDetector(DeepSVDD):
     def _score(self, inputs: th.Tensor) -> th.Tensor:
         self.scored = inputs.clone()
         return super()._score(inputs)
+
+
+# A one-step bandit with a known best action, and datasets of a known behaviour on it
+OBS_SPACE = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+BEST = np.array([[0.6], [-0.3]], dtype=np.float32)  # the reward's optimal action is s @ BEST
+BEHAVIOUR = np.array([[-0.5], [0.2]], dtype=np.float32)  # the dataset's actions centre on s @ BEHAVIOUR
+
+
+class Bandit(gym.Env):
+    """One-step episodes: observation uniform in [-1, 1]^2, reward -(a - s @ BEST)^2."""
+
+    observation_space = OBS_SPACE
+    action_space = ACTION_SPACE
+
+    def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self._obs = self.np_random.uniform(-1, 1, 2).astype(np.float32)
+        return self._obs, {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        reward = -float(((action - self._obs @ BEST) ** 2).sum())
+        return self._obs, reward, True, False, {}
+
+
+def bandit_dataset(noise: float, n: int = 4000, seed: int = 0, good_fraction: float = 0.0) -> OfflineReplayBuffer:
+    """Bandit data: actions s @ BEHAVIOUR + noise, or s @ BEST + noise for a ``good_fraction`` of them."""
+    rng = np.random.default_rng(seed)
+    obs = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+    centres = obs @ BEHAVIOUR
+    if good_fraction > 0:
+        centres = np.where(rng.random((n, 1)) < good_fraction, obs @ BEST, centres)
+    actions = np.clip(centres + noise * rng.normal(size=(n, 1)), -1, 1).astype(np.float32)
+    return OfflineReplayBuffer.from_arrays(
+        observations=obs, actions=actions, rewards=-((actions - obs @ BEST) ** 2).sum(axis=1),
+        next_observations=obs, terminations=np.ones(n, bool), truncations=np.zeros(n, bool),
+        observation_space=OBS_SPACE, action_space=ACTION_SPACE, device="cpu",
+    )  # fmt: skip
+
+
+def policy_error(model: Any, target: np.ndarray) -> float:
+    """Mean squared distance of the policy's actions to s @ target on fresh observations."""
+    obs = np.random.default_rng(1).uniform(-1, 1, (500, 2)).astype(np.float32)
+    actions, _ = model.predict(obs, deterministic=True)
+    return float(((actions - obs @ target) ** 2).mean())
+
+
+def make(algo: type, dataset: OfflineReplayBuffer, env: gym.Env | None = None, **kwargs: Any) -> Any:
+    settings = {"batch_size": 256, "learning_rate": 1e-3, "seed": 0, "device": "cpu", "policy_kwargs": small_net()}
+    return algo("MlpPolicy", env or Bandit(), dataset=dataset, **(settings | kwargs))

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.logger import configure
-from test_baselines import ACTION_SPACE, BEHAVIOUR, BEST, OBS_SPACE, Bandit, bandit_dataset, policy_error
 
 from sb3_rlad.bear import BEAR, RLADBEAR, BehaviourVAE, mmd
 from sb3_rlad.bear.bear import MMDKernel
@@ -18,7 +17,20 @@ from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.detectors import DeepSVDD
 
-from helpers import DETECTOR_FIT, SMALL_SVDD, RecordingDetector, StepCounter, small_net
+from helpers import (
+    ACTION_SPACE,
+    BEHAVIOUR,
+    BEST,
+    DETECTOR_FIT,
+    OBS_SPACE,
+    SMALL_SVDD,
+    Bandit,
+    RecordingDetector,
+    StepCounter,
+    bandit_dataset,
+    policy_error,
+    small_net,
+)
 
 
 def small_bear(**extra: Any) -> dict[str, Any]:

@@ -9,13 +9,24 @@ import pytest
 import torch as th
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
-from test_baselines import ACTION_SPACE, BEHAVIOUR, BEST, OBS_SPACE, Bandit, policy_error
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.cql import CQL, RLADCQL
 from sb3_rlad.detectors import DeepSVDD
 
-from helpers import DETECTOR_FIT, SMALL_SVDD, RecordingDetector, StepCounter, small_net
+from helpers import (
+    ACTION_SPACE,
+    BEHAVIOUR,
+    BEST,
+    DETECTOR_FIT,
+    OBS_SPACE,
+    SMALL_SVDD,
+    Bandit,
+    RecordingDetector,
+    StepCounter,
+    policy_error,
+    small_net,
+)
 
 N_LEARN = 300  # gradient steps of the learning tests
 # E[r] at the data's mean action s @ BEHAVIOUR, s uniform in [-1, 1]^2: -E[(s @ (BEHAVIOUR - BEST))^2]

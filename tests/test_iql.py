@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
-from test_baselines import ACTION_SPACE, BEHAVIOUR, BEST, OBS_SPACE, Bandit, bandit_dataset, make, policy_error
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.bc import GaussianBC
@@ -16,7 +15,18 @@ from sb3_rlad.common.rlad import DivergenceError
 from sb3_rlad.iql import IQL
 from sb3_rlad.iql.iql import expectile_loss
 
-from helpers import StepCounter, small_net
+from helpers import (
+    ACTION_SPACE,
+    BEHAVIOUR,
+    BEST,
+    OBS_SPACE,
+    Bandit,
+    StepCounter,
+    bandit_dataset,
+    make,
+    policy_error,
+    small_net,
+)
 
 
 def test_expectile_loss_weighs_residuals_asymmetrically() -> None:

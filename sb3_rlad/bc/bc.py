@@ -10,9 +10,8 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.bc.policies import ActorPolicy, DeterministicActor, DeterministicPolicy, GaussianActor, GaussianPolicy
 from sb3_rlad.common.offline import DatasetLike
-from sb3_rlad.common.rlad import RLADAlgorithm, weighted_mean
+from sb3_rlad.common.rlad import RLADAlgorithm, no_weighting, weighted_mean
 from sb3_rlad.common.target_update import TargetUpdater
-from sb3_rlad.td3_bc.td3_bc import no_weighting
 
 SelfBC = TypeVar("SelfBC", bound="BC")
 SelfGaussianBC = TypeVar("SelfGaussianBC", bound="GaussianBC")

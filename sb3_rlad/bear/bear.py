@@ -12,8 +12,7 @@ from stable_baselines3.common.utils import update_learning_rate
 from sb3_rlad.bear.policies import BEARPolicy, BehaviourVAE, MlpPolicy
 from sb3_rlad.common.distributions import actor_log_prob, sample_squashed_gaussian
 from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_mean, weighted_mse
-from sb3_rlad.td3_bc.td3_bc import no_weighting
+from sb3_rlad.common.rlad import RLADAlgorithm, frozen, no_weighting, weighted_mean, weighted_mse
 
 MMDKernel = Literal["laplacian", "gaussian"]
 SelfRLADBEAR = TypeVar("SelfRLADBEAR", bound="RLADBEAR")

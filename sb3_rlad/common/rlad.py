@@ -74,6 +74,14 @@ def weighted_mean(values: th.Tensor, weights: th.Tensor | None) -> th.Tensor:
     return (weights.reshape(-1, *([1] * (values.ndim - 1))) * values).mean()
 
 
+def no_weighting(algorithm: str, kwargs: dict[str, Any]) -> None:
+    """Force ``weight_fn="none"`` (no detector) in ``kwargs``; refuse any other weighting."""
+    weight_fn = kwargs.get("weight_fn")
+    if weight_fn not in (None, "none"):
+        raise ValueError(f"{algorithm} has no RLAD weighting: weight_fn must be 'none', got {weight_fn!r}")
+    kwargs["weight_fn"] = "none"
+
+
 class RLADAlgorithm(OfflineAlgorithm):
     """
     Mixin of the RLAD algorithms: an offline algorithm whose per-sample critic and actor losses are

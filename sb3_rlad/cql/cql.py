@@ -10,9 +10,8 @@ from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 from sb3_rlad.common.distributions import SquashedGaussianActor, actor_log_prob
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.rlad import weighted_mean
+from sb3_rlad.common.rlad import no_weighting, weighted_mean
 from sb3_rlad.rlad_sac import RLADSAC
-from sb3_rlad.td3_bc.td3_bc import no_weighting
 
 SelfRLADCQL = TypeVar("SelfRLADCQL", bound="RLADCQL")
 SelfCQL = TypeVar("SelfCQL", bound="CQL")

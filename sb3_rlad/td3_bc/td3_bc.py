@@ -8,18 +8,10 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.rlad import frozen
+from sb3_rlad.common.rlad import frozen, no_weighting
 from sb3_rlad.rlad_td3 import RLADTD3
 
 SelfTD3BC = TypeVar("SelfTD3BC", bound="TD3BC")
-
-
-def no_weighting(algorithm: str, kwargs: dict[str, Any]) -> None:
-    """Force ``weight_fn="none"`` (no detector) in ``kwargs``; refuse any other weighting."""
-    weight_fn = kwargs.get("weight_fn")
-    if weight_fn not in (None, "none"):
-        raise ValueError(f"{algorithm} has no RLAD weighting: weight_fn must be 'none', got {weight_fn!r}")
-    kwargs["weight_fn"] = "none"
 
 
 class TD3BC(RLADTD3):
