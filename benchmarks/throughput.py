@@ -6,7 +6,8 @@ Usage: ``MINARI_DATASETS_PATH=../shared/datasets python benchmarks/throughput.py
 Batch 256, 256x256 MLPs, HalfCheetah shapes (17-dim observations, 6-dim actions): the
 ``mini-d4rl/halfcheetah/medium-v0`` dataset when it is there, else random data of the same shapes.
 Every variant runs ``train(gradient_steps=steps)`` in one call after a warm-up, ``--repeats`` times
-interleaved; the table shows the median. Writes ``benchmarks/results/throughput_<threads>threads.json``.
+interleaved; the table shows the median, and the warm-up's time (for ``compile_update=True`` variants
+mostly the compilation). Writes ``benchmarks/results/throughput_<threads>threads.json``.
 """
 
 import argparse
@@ -70,6 +71,7 @@ def make_variants(buffer: OfflineReplayBuffer) -> dict[str, Callable[[int], None
     }
     settings: dict[str, dict] = {"RLADSAC weight_fn='none'": {"weight_fn": "none"}}
     settings |= {f"RLADSAC {name}": {"detector": detector} for name, detector in detectors.items()}
+    settings |= {f"{label}, compile_update": {**kwargs, "compile_update": True} for label, kwargs in settings.items()}
     for label, kwargs in settings.items():
         model = RLADSAC("MlpPolicy", dataset=buffer, batch_size=BATCH_SIZE, policy_kwargs=dict(POLICY_KWARGS), seed=0,
                         device="cpu", **kwargs)  # fmt: skip
@@ -89,8 +91,11 @@ def main() -> None:
     buffer = load_data()
     variants = make_variants(buffer)
     timings: dict[str, list[float]] = {label: [] for label in variants}
-    for step in variants.values():
+    warmup_seconds = {}
+    for label, step in variants.items():
+        start = time.perf_counter()
         step(50)
+        warmup_seconds[label] = time.perf_counter() - start
     for _ in range(args.repeats):
         for label, step in variants.items():
             start = time.perf_counter()
@@ -103,7 +108,7 @@ def main() -> None:
     for label, values in timings.items():
         speed = statistics.median(values)
         rows.append({"variant": label, "steps_per_s": round(speed, 1), "vs_sb3_sac": round(speed / baseline, 2),
-                     "vs_rlad_none": round(speed / unweighted, 2)})  # fmt: skip
+                     "vs_rlad_none": round(speed / unweighted, 2), "warmup_s": round(warmup_seconds[label], 1)})  # fmt: skip
     result = {
         "dataset": buffer.dataset_name,
         "threads": args.threads,
@@ -119,9 +124,9 @@ def main() -> None:
     os.replace(tmp, path)
 
     print(f"{buffer.dataset_name}, batch {BATCH_SIZE}, 256x256, {args.threads} torch thread(s), median of {args.repeats}")
-    print("| variant | steps/s | vs SB3 SAC | vs RLADSAC none |\n|---|---|---|---|")
+    print("| variant | steps/s | vs SB3 SAC | vs RLADSAC none | warm-up s |\n|---|---|---|---|---|")
     for row in rows:
-        print(f"| {row['variant']} | {row['steps_per_s']} | {row['vs_sb3_sac']} | {row['vs_rlad_none']} |")
+        print(f"| {row['variant']} | {row['steps_per_s']} | {row['vs_sb3_sac']} | {row['vs_rlad_none']} | {row['warmup_s']} |")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,9 @@ TANH_LOG_PROB_EPSILON = 1e-6
 _LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
 
-def sample_squashed_gaussian(mean: th.Tensor, log_std: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+def sample_squashed_gaussian(
+    mean: th.Tensor, log_std: th.Tensor, noise: th.Tensor | None = None
+) -> tuple[th.Tensor, th.Tensor]:
     """
     Reparametrized tanh(N(mean, std)) sample and its log-probability.
 
@@ -25,27 +27,33 @@ def sample_squashed_gaussian(mean: th.Tensor, log_std: th.Tensor) -> tuple[th.Te
 
     :param mean: Gaussian means, shape (batch, action_dim)
     :param log_std: Gaussian log standard deviations, same shape
+    :param noise: The standard normal draws, same shape; None: drawn here (``th.empty_like(mean).normal_()``)
     :return: Actions in (-1, 1) and their log-probabilities, shape (batch,)
     """
     std = log_std.exp()
-    gaussian_actions = mean + th.empty_like(mean).normal_() * std
+    noise = th.empty_like(mean).normal_() if noise is None else noise
+    gaussian_actions = mean + noise * std
     actions = th.tanh(gaussian_actions)
     gaussian_log_prob = -((gaussian_actions - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI
     log_prob = gaussian_log_prob.sum(dim=1) - th.log(1 - actions**2 + TANH_LOG_PROB_EPSILON).sum(dim=1)
     return actions, log_prob
 
 
-def actor_log_prob(actor: SquashedGaussianActor, observations: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+def actor_log_prob(
+    actor: SquashedGaussianActor, observations: th.Tensor, noise: th.Tensor | None = None
+) -> tuple[th.Tensor, th.Tensor]:
     """
     ``actor.action_log_prob(observations)`` with the fast sampler (gSDE actors keep SB3's path).
 
     :param actor: An SB3 SAC, TQC or CrossQ actor
     :param observations: Shape (batch, obs_dim)
+    :param noise: Standard normal draws of shape (batch, action_dim), drawn beforehand (a compiled step takes
+        them from outside its graph to use the same random numbers as the eager one); None: drawn here
     :return: Actions and log-probabilities of shape (batch, 1)
     """
     if actor.use_sde:
         actions, log_prob = actor.action_log_prob(observations)
     else:
         mean, log_std, _ = actor.get_action_dist_params(observations)
-        actions, log_prob = sample_squashed_gaussian(mean, log_std)
+        actions, log_prob = sample_squashed_gaussian(mean, log_std, noise)
     return actions, log_prob.reshape(-1, 1)

@@ -7,7 +7,8 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.sac.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
 from sb3_rlad.common.distributions import actor_log_prob
-from sb3_rlad.common.entropy import update_ent_coef
+from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
+from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, gradient_descent
 from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_mean, weighted_mse
 
 SelfRLADSAC = TypeVar("SelfRLADSAC", bound="RLADSAC")
@@ -39,6 +40,12 @@ class RLADSAC(RLADAlgorithm, SAC):
     :param actor_weighting: Actor-loss weights: ``"next"`` (the critic's), ``"current"`` (w(s, a~)) or ``"none"``
     :param max_abs_q: Bound on |Q| beyond which training stops with a ``DivergenceError``
     :param divergence_check_interval: Gradient steps between two divergence checks
+    :param compile_update: Run the entropy-coefficient, critic and actor updates as one ``torch.compile``'d graph
+        (``torch.autograd.grad`` and Adam written with ``_foreach`` ops on the optimizers' own state; the batch
+        and the policy's Gaussian noise are drawn outside it, from the same random stream as the eager step).
+        About 1.5-2x faster on CPU, equal to the eager step within float rounding, saved and loaded the same;
+        the first ``train()`` compiles (tens of seconds). Needs Adam optimizers and no gSDE; overridden loss
+        hooks must be traceable (no optimizer steps or Python state inside them)
     :param kwargs: SAC's arguments (learning_rate, batch_size, tau, gamma, ent_coef, target_update_interval,
         target_entropy, policy_kwargs, seed, device, verbose, tensorboard_log, ...)
     """
@@ -49,7 +56,81 @@ class RLADSAC(RLADAlgorithm, SAC):
         "MultiInputPolicy": MultiInputPolicy,
     }
 
+    def __init__(self, policy: Any, env: Any = None, *, compile_update: bool = False, **kwargs: Any):
+        self.compile_update = compile_update
+        super().__init__(policy, env, **kwargs)
+        if compile_update and self.use_sde:
+            raise ValueError("compile_update=True does not support gSDE (use_sde=True)")
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._compiled_update = compile_step(self._functional_update) if self.compile_update else None
+        # The compiled update's optimizers: the actor's, the critic's and the entropy coefficient's (if learned)
+        optimizers = [self.actor.optimizer, self.critic.optimizer, self.ent_coef_optimizer]
+        self._functional_adams = [None if optimizer is None else FunctionalAdam(optimizer) for optimizer in optimizers]
+        self._adam_tensors: list[AdamTensors | None] = []
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_compiled_update", "_functional_adams", "_adam_tensors"]
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        # The optimizers' tensors and learning rates (set by the schedule at the start of train()) for this call
+        self._adam_tensors = []
+        super().train(gradient_steps, batch_size)
+
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
+        if self._compiled_update is None:
+            self._eager_gradient_step(data)
+            return
+        if not self._adam_tensors:
+            self._adam_tensors = [None if adam is None else adam.tensors() for adam in self._functional_adams]
+        # Drawn here in the eager step's order, so that the compiled graph uses the same random numbers
+        noise = th.empty_like(data.actions).normal_()
+        next_noise = th.empty_like(data.actions).normal_()
+        losses, q_values = self._compiled_update(data, noise, next_noise, *self._adam_tensors)
+        self._finish_update(losses, q_values)
+
+    def _functional_update(
+        self,
+        data: ReplayBufferSamples,
+        noise: th.Tensor,
+        next_noise: th.Tensor,
+        actor_adam: AdamTensors,
+        critic_adam: AdamTensors,
+        ent_coef_adam: AdamTensors | None,
+    ) -> tuple[dict[str, th.Tensor], th.Tensor]:
+        """The eager step's arithmetic with ``torch.autograd.grad`` and the functional Adam, for ``torch.compile``."""
+        actions_pi, log_prob = actor_log_prob(self.actor, data.observations, noise)
+        ent_coef = current_ent_coef(self)
+        losses: dict[str, th.Tensor] = {}
+        if ent_coef_adam is not None:
+            (log_ent_coef,) = ent_coef_adam.params
+            ent_coef_loss = -(log_ent_coef * (log_prob + float(self.target_entropy)).detach()).mean()
+            gradient_descent(ent_coef_loss, ent_coef_adam)
+            losses["ent_coef_loss"] = ent_coef_loss.detach()
+
+        with th.no_grad():
+            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
+            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef)
+            weights = self.bootstrap_weights(data.next_observations, next_actions)
+
+        current_q_values = self.critic(data.observations, data.actions)
+        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
+        gradient_descent(critic_loss, critic_adam)
+        actor_loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
+        gradient_descent(actor_loss, actor_adam)
+        losses.update(critic_loss=critic_loss.detach(), actor_loss=actor_loss.detach(), ent_coef=ent_coef.mean())
+        losses.update(critic_logs)
+        return losses, th.cat(current_q_values, dim=1).detach()
+
+    def _finish_update(self, losses: dict[str, th.Tensor], q_values: th.Tensor) -> None:
+        """Update the targets on schedule, count the update and record its statistics."""
+        if self._n_updates % self.target_update_interval == 0:
+            self.update_targets()
+        self._n_updates += 1
+        self.record_update(losses, q_values)
+
+    def _eager_gradient_step(self, data: ReplayBufferSamples) -> None:
         if self.use_sde:
             self.actor.reset_noise()
         actions_pi, log_prob = actor_log_prob(self.actor, data.observations)
@@ -71,12 +152,8 @@ class RLADSAC(RLADAlgorithm, SAC):
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
         self.actor.optimizer.step()
-
-        if self._n_updates % self.target_update_interval == 0:
-            self.update_targets()
-        self._n_updates += 1
         losses.update(critic_loss=critic_loss, actor_loss=actor_loss, ent_coef=ent_coef.mean(), **critic_logs)
-        self.record_update(losses, th.cat(current_q_values, dim=1))
+        self._finish_update(losses, th.cat(current_q_values, dim=1))
 
     def _target_q_values(
         self, data: ReplayBufferSamples, next_actions: th.Tensor, next_log_prob: th.Tensor, ent_coef: th.Tensor

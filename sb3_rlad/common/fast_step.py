@@ -1,0 +1,146 @@
+"""
+Pieces of a gradient step that ``torch.compile`` can trace as one graph: Adam written with ``_foreach`` ops
+on an optimizer's own state, and the dynamo setting that lets it trace ``torch.autograd.grad``.
+"""
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import torch as th
+import torch._dynamo
+
+# The torch.compile backend of compile_step (tests use "aot_eager": the same graph, without inductor's C++ build)
+COMPILE_BACKEND = "inductor"
+# Lets dynamo put torch.autograd.grad (forward and backward) into the compiled graph instead of breaking it there
+TRACE_AUTOGRAD = {"trace_autograd_ops": True}
+
+
+class AdamTensors(NamedTuple):
+    """
+    The tensors of a ``torch.optim.Adam`` with one parameter group, as the compiled step takes them.
+
+    :param params: The optimized parameters
+    :param exp_avgs: Their first-moment estimates (the optimizer's ``state[p]["exp_avg"]``)
+    :param exp_avg_sqs: Their second-moment estimates (``state[p]["exp_avg_sq"]``)
+    :param steps: Their step counts (``state[p]["step"]``, 0-d float tensors, all equal)
+    :param lr: The group's learning rate as a 0-d tensor (a float would recompile the graph when it changes)
+    :param betas: Adam's ``(beta1, beta2)``
+    :param eps: Adam's epsilon
+    :param weight_decay: L2 penalty coefficient, added to the gradients as in ``torch.optim.Adam``
+    """
+
+    params: list[th.Tensor]
+    exp_avgs: list[th.Tensor]
+    exp_avg_sqs: list[th.Tensor]
+    steps: list[th.Tensor]
+    lr: th.Tensor
+    betas: tuple[float, float]
+    eps: float
+    weight_decay: float
+
+
+def adam_tensors(optimizer: th.optim.Optimizer) -> AdamTensors:
+    """
+    The state of an Adam optimizer, created as its first ``step()`` would create it if it has not stepped yet,
+    so that the eager ``step()`` and :func:`adam_update` continue each other's updates and it saves as usual.
+
+    :param optimizer: A ``torch.optim.Adam`` with one parameter group, without amsgrad, maximize or a tensor lr
+    :return: Its tensors (the optimizer's own, updated in place by :func:`adam_update`)
+    """
+    if type(optimizer) is not th.optim.Adam:
+        raise TypeError(f"The compiled update needs torch.optim.Adam optimizers, got {type(optimizer).__name__}")
+    if len(optimizer.param_groups) != 1:
+        raise ValueError(f"The compiled update needs one parameter group per optimizer, got {len(optimizer.param_groups)}")
+    group = optimizer.param_groups[0]
+    unsupported = [name for name in ("amsgrad", "maximize", "differentiable") if group[name]]
+    if unsupported or th.is_tensor(group["lr"]):
+        raise ValueError(f"The compiled update supports plain Adam only, got {unsupported or 'a tensor lr'}")
+    params: list[th.Tensor] = list(group["params"])
+    for param in params:
+        state = optimizer.state[param]
+        if not state:
+            state["step"] = th.zeros((), dtype=th.float32, device=param.device)
+            state["exp_avg"] = th.zeros_like(param, memory_format=th.preserve_format)
+            state["exp_avg_sq"] = th.zeros_like(param, memory_format=th.preserve_format)
+    states = [optimizer.state[param] for param in params]
+    return AdamTensors(
+        params=params,
+        exp_avgs=[state["exp_avg"] for state in states],
+        exp_avg_sqs=[state["exp_avg_sq"] for state in states],
+        steps=[state["step"] for state in states],
+        lr=th.tensor(float(group["lr"]), device=params[0].device),
+        betas=(float(group["betas"][0]), float(group["betas"][1])),
+        eps=float(group["eps"]),
+        weight_decay=float(group["weight_decay"]),
+    )
+
+
+class FunctionalAdam:
+    """
+    An Adam optimizer's :class:`AdamTensors`, built once and kept while they are the optimizer's state
+    (``load_state_dict()`` replaces it: they are then rebuilt).
+
+    :param optimizer: See :func:`adam_tensors`
+    """
+
+    def __init__(self, optimizer: th.optim.Optimizer):
+        self.optimizer = optimizer
+        self._tensors: AdamTensors | None = None
+
+    def tensors(self) -> AdamTensors:
+        """:return: The optimizer's tensors, with its current learning rate"""
+        tensors = self._tensors
+        if tensors is None or self.optimizer.state.get(tensors.params[0], {}).get("exp_avg") is not tensors.exp_avgs[0]:
+            tensors = self._tensors = adam_tensors(self.optimizer)
+        tensors.lr.fill_(self.optimizer.param_groups[0]["lr"])
+        return tensors
+
+
+@th.no_grad()
+def adam_update(adam: AdamTensors, grads: list[th.Tensor] | tuple[th.Tensor, ...]) -> None:
+    """
+    One Adam step of ``adam.params`` with ``grads``, in place: the arithmetic of ``torch.optim.Adam``
+    (equal to it within float rounding).
+
+    :param adam: The optimizer's tensors
+    :param grads: One gradient per parameter
+    """
+    beta1, beta2 = adam.betas
+    if adam.weight_decay != 0:
+        grads = th._foreach_add(grads, adam.params, alpha=adam.weight_decay)
+    th._foreach_add_(adam.steps, 1)
+    step = adam.steps[0]
+    th._foreach_lerp_(adam.exp_avgs, grads, 1 - beta1)
+    th._foreach_mul_(adam.exp_avg_sqs, beta2)
+    th._foreach_addcmul_(adam.exp_avg_sqs, grads, grads, value=1 - beta2)
+    step_size = adam.lr / (1 - beta1**step)
+    denominators = th._foreach_div(th._foreach_sqrt(adam.exp_avg_sqs), th.sqrt(1 - beta2**step))
+    th._foreach_add_(denominators, adam.eps)
+    updates = th._foreach_div(adam.exp_avgs, denominators)
+    th._foreach_mul_(updates, step_size)
+    th._foreach_sub_(adam.params, updates)
+
+
+def gradient_descent(loss: th.Tensor, adam: AdamTensors) -> None:
+    """
+    Adam step on ``loss``: its gradients with respect to ``adam.params`` only (other networks the loss goes
+    through get none, as if frozen), then :func:`adam_update`.
+
+    :param loss: A 0-d loss
+    :param adam: The optimizer's tensors
+    """
+    adam_update(adam, th.autograd.grad(loss, adam.params))
+
+
+def compile_step(step: Callable[..., Any]) -> Callable[..., Any]:
+    """
+    :param step: A function doing a whole gradient step with :func:`gradient_descent`
+    :return: It compiled as one graph (``fullgraph``: a graph break is an error); the first call compiles
+    """
+    compiled = th.compile(step, fullgraph=True, backend=COMPILE_BACKEND)
+
+    def run(*args: Any) -> Any:
+        with torch._dynamo.config.patch(TRACE_AUTOGRAD):
+            return compiled(*args)
+
+    return run

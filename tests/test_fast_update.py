@@ -1,0 +1,108 @@
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch as th
+
+from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad.common import fast_step
+from sb3_rlad.common.fast_step import adam_tensors, adam_update
+from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.detectors import DeepSVDD
+from sb3_rlad.rlad_sac import RLADSAC
+
+from helpers import DETECTOR_FIT, SMALL_SVDD, small_net
+
+
+@pytest.fixture(autouse=True)
+def traced_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Compile with "aot_eager": dynamo's one graph with its traced backward, without inductor's code generation
+    and C++ build (about a minute on a loaded 2-core machine, per graph)."""
+    monkeypatch.setattr(fast_step, "COMPILE_BACKEND", "aot_eager")
+
+
+@pytest.fixture
+def pendulum() -> OfflineReplayBuffer:
+    make_pendulum_dataset(n_steps=1000, seed=0)
+    return OfflineReplayBuffer.from_minari(PENDULUM_DATASET_ID, device="cpu")
+
+
+@pytest.fixture
+def svdd(pendulum: OfflineReplayBuffer) -> DeepSVDD:
+    return DeepSVDD(**SMALL_SVDD).fit(pendulum, seed=0, device="cpu", **DETECTOR_FIT)
+
+
+def make_rlad(buffer: OfflineReplayBuffer, **kwargs: Any) -> RLADSAC:
+    return RLADSAC("MlpPolicy", dataset=buffer, batch_size=64, seed=0, device="cpu", policy_kwargs=small_net(), **kwargs)
+
+
+def trained(model: RLADSAC, n_steps: int, seed: int) -> dict[str, th.Tensor]:
+    """Train with the global random stream seeded; return the policy's and the optimizers' tensors."""
+    th.manual_seed(seed)
+    model.learn(n_steps, reset_num_timesteps=False)
+    tensors = {f"policy.{name}": value.clone() for name, value in model.policy.state_dict().items()}
+    for name, optimizer in zip(["actor", "critic", "ent_coef"], model._optimizers(), strict=True):
+        for i, state in optimizer.state_dict()["state"].items():
+            tensors |= {f"{name}.{i}.{key}": value.clone() for key, value in state.items()}
+    return tensors
+
+
+def assert_all_close(ours: dict[str, th.Tensor], theirs: dict[str, th.Tensor]) -> None:
+    assert ours.keys() == theirs.keys()
+    for name, value in ours.items():
+        th.testing.assert_close(value, theirs[name], msg=name)
+
+
+def logged_statistics(model: RLADSAC) -> dict[str, float]:
+    return {name: float(total) / model._statistic_counts[name] for name, total in model._statistic_sums.items()}
+
+
+def test_adam_update_is_torch_adam() -> None:
+    th.manual_seed(0)
+    ours, theirs = th.randn(5, 3), th.randn(4)
+    reference = [ours.clone().requires_grad_(), theirs.clone().requires_grad_()]
+    optimizer = th.optim.Adam(reference, lr=0.01, betas=(0.8, 0.9), weight_decay=0.1)
+    functional = th.optim.Adam([ours, theirs], lr=0.01, betas=(0.8, 0.9), weight_decay=0.1)
+    tensors = adam_tensors(functional)
+    for _ in range(3):
+        grads = [th.randn(5, 3), th.randn(4)]
+        for param, grad in zip(reference, grads, strict=True):
+            param.grad = grad
+        optimizer.step()
+        adam_update(tensors, grads)
+    for param, expected in zip([ours, theirs], reference, strict=True):
+        th.testing.assert_close(param, expected.detach())
+    # The state is the optimizer's own: its eager step() continues from the functional steps.
+    assert float(functional.state[ours]["step"]) == 3
+    th.testing.assert_close(functional.state[ours]["exp_avg_sq"], optimizer.state[reference[0]]["exp_avg_sq"])
+
+
+def test_adam_tensors_refuse_other_optimizers() -> None:
+    param = th.zeros(2, requires_grad=True)
+    with pytest.raises(TypeError, match=r"needs torch\.optim\.Adam optimizers, got SGD"):
+        adam_tensors(th.optim.SGD([param], lr=0.1))
+    with pytest.raises(ValueError, match=r"plain Adam only, got \['amsgrad'\]"):
+        adam_tensors(th.optim.Adam([param], amsgrad=True))
+
+
+def test_compiled_update_is_the_eager_update_saved_and_loaded(
+    pendulum: OfflineReplayBuffer, svdd: DeepSVDD, tmp_path: Path
+) -> None:
+    eager = make_rlad(pendulum, detector=svdd)
+    compiled = make_rlad(pendulum, detector=svdd, compile_update=True)
+    assert_all_close(trained(compiled, 4, seed=1), trained(eager, 4, seed=1))
+    # The same losses, Q-values and detector weights were logged; the weights are far from 1, so the parameters
+    # would differ had the compiled graph not applied them.
+    statistics = logged_statistics(compiled)
+    assert statistics == pytest.approx(logged_statistics(eager), rel=1e-4)
+    assert statistics["weight_min"] < 0.9
+
+    compiled.save(tmp_path / "model.zip")
+    loaded = RLADSAC.load(tmp_path / "model.zip", dataset=pendulum, device="cpu")
+    assert loaded.compile_update
+    assert_all_close(trained(loaded, 3, seed=2), trained(eager, 3, seed=2))
+
+
+def test_compiled_update_refuses_gsde(pendulum: OfflineReplayBuffer) -> None:
+    with pytest.raises(ValueError, match=r"compile_update=True does not support gSDE \(use_sde=True\)"):
+        make_rlad(pendulum, weight_fn="none", use_sde=True, compile_update=True)
