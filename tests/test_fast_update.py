@@ -1,3 +1,4 @@
+import copy
 from pathlib import Path
 from typing import Any
 
@@ -6,7 +7,7 @@ import torch as th
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.common import fast_step
-from sb3_rlad.common.fast_step import adam_tensors, adam_update
+from sb3_rlad.common.fast_step import FunctionalAdam, adam_tensors, adam_update
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.rlad_sac import RLADSAC
@@ -77,11 +78,32 @@ def test_adam_update_is_torch_adam() -> None:
     th.testing.assert_close(functional.state[ours]["exp_avg_sq"], optimizer.state[reference[0]]["exp_avg_sq"])
 
 
+def test_descend_is_fused_adam_step_bit_for_bit() -> None:
+    th.manual_seed(0)
+    networks = [th.nn.Sequential(th.nn.Linear(3, 8), th.nn.ReLU(), th.nn.Linear(8, 1)) for _ in range(2)]
+    networks[1].load_state_dict(networks[0].state_dict())
+    reference, functional = (th.optim.Adam(network.parameters(), lr=0.01, fused=True) for network in networks)
+    descender = FunctionalAdam(functional)
+    for step in range(4):
+        if step == 2:
+            # New state tensors (equal values): the descender must follow them
+            functional.load_state_dict(copy.deepcopy(reference.state_dict()))
+        inputs = th.randn(16, 3)
+        reference.zero_grad()
+        networks[0](inputs).square().mean().backward()
+        reference.step()
+        descender.descend(networks[1](inputs).square().mean())
+    for ours, theirs in zip(networks[1].parameters(), networks[0].parameters(), strict=True):
+        th.testing.assert_close(ours, theirs, rtol=0, atol=0)
+        assert ours.grad is None
+        assert float(functional.state[ours]["step"]) == 4
+
+
 def test_adam_tensors_refuse_other_optimizers() -> None:
     param = th.zeros(2, requires_grad=True)
-    with pytest.raises(TypeError, match=r"needs torch\.optim\.Adam optimizers, got SGD"):
+    with pytest.raises(ValueError, match=r"must be a torch\.optim\.Adam .* no options: it is a SGD"):
         adam_tensors(th.optim.SGD([param], lr=0.1))
-    with pytest.raises(ValueError, match=r"plain Adam only, got \['amsgrad'\]"):
+    with pytest.raises(ValueError, match="no options: it uses amsgrad"):
         adam_tensors(th.optim.Adam([param], amsgrad=True))
 
 

@@ -39,22 +39,35 @@ class AdamTensors(NamedTuple):
     weight_decay: float
 
 
+def unsupported_reason(optimizer: th.optim.Optimizer) -> str | None:
+    """
+    :param optimizer: An optimizer
+    :return: Why :func:`adam_tensors` cannot take it, or None if it can (a plain ``torch.optim.Adam`` with one
+        parameter group and a float learning rate)
+    """
+    if type(optimizer) is not th.optim.Adam:
+        return f"it is a {type(optimizer).__name__}"
+    if len(optimizer.param_groups) != 1:
+        return f"it has {len(optimizer.param_groups)} parameter groups"
+    group = optimizer.param_groups[0]
+    options = [name for name in ("amsgrad", "maximize", "differentiable") if group[name]]
+    if options:
+        return f"it uses {', '.join(options)}"
+    return "its learning rate is a tensor" if th.is_tensor(group["lr"]) else None
+
+
 def adam_tensors(optimizer: th.optim.Optimizer) -> AdamTensors:
     """
     The state of an Adam optimizer, created as its first ``step()`` would create it if it has not stepped yet,
     so that the eager ``step()`` and :func:`adam_update` continue each other's updates and it saves as usual.
 
-    :param optimizer: A ``torch.optim.Adam`` with one parameter group, without amsgrad, maximize or a tensor lr
+    :param optimizer: A plain ``torch.optim.Adam`` (see :func:`unsupported_reason`)
     :return: Its tensors (the optimizer's own, updated in place by :func:`adam_update`)
     """
-    if type(optimizer) is not th.optim.Adam:
-        raise TypeError(f"The compiled update needs torch.optim.Adam optimizers, got {type(optimizer).__name__}")
-    if len(optimizer.param_groups) != 1:
-        raise ValueError(f"The compiled update needs one parameter group per optimizer, got {len(optimizer.param_groups)}")
+    reason = unsupported_reason(optimizer)
+    if reason is not None:
+        raise ValueError(f"The optimizer must be a torch.optim.Adam with one parameter group and no options: {reason}")
     group = optimizer.param_groups[0]
-    unsupported = [name for name in ("amsgrad", "maximize", "differentiable") if group[name]]
-    if unsupported or th.is_tensor(group["lr"]):
-        raise ValueError(f"The compiled update supports plain Adam only, got {unsupported or 'a tensor lr'}")
     params: list[th.Tensor] = list(group["params"])
     for param in params:
         state = optimizer.state[param]
@@ -77,23 +90,51 @@ def adam_tensors(optimizer: th.optim.Optimizer) -> AdamTensors:
 
 class FunctionalAdam:
     """
-    An Adam optimizer's :class:`AdamTensors`, built once and kept while they are the optimizer's state
-    (``load_state_dict()`` replaces it: they are then rebuilt).
+    An optimizer's steps without ``Optimizer.step``'s Python overhead, for the gradient steps of a training loop.
+    Its :class:`AdamTensors` are built once and kept while they are the optimizer's state (``load_state_dict()``
+    replaces it: they are then rebuilt).
 
-    :param optimizer: See :func:`adam_tensors`
+    :param optimizer: The optimizer (any: :meth:`descend` falls back to its own ``step()``)
     """
 
     def __init__(self, optimizer: th.optim.Optimizer):
         self.optimizer = optimizer
+        self.is_plain_adam = unsupported_reason(optimizer) is None
         self._tensors: AdamTensors | None = None
 
-    def tensors(self) -> AdamTensors:
-        """:return: The optimizer's tensors, with its current learning rate"""
+    def _current_tensors(self) -> AdamTensors:
         tensors = self._tensors
         if tensors is None or self.optimizer.state.get(tensors.params[0], {}).get("exp_avg") is not tensors.exp_avgs[0]:
             tensors = self._tensors = adam_tensors(self.optimizer)
+        return tensors
+
+    def tensors(self) -> AdamTensors:
+        """:return: The optimizer's tensors, with its current learning rate, for :func:`adam_update`"""
+        tensors = self._current_tensors()
         tensors.lr.fill_(self.optimizer.param_groups[0]["lr"])
         return tensors
+
+    def descend(self, loss: th.Tensor) -> None:
+        """
+        ``zero_grad(); loss.backward(); step()``. For a plain fused Adam, the kernel its ``step()`` runs, called
+        directly on ``torch.autograd.grad``'s gradients: the same update bit for bit, but no ``.grad`` is
+        stored and other tensors the loss depends on get no gradients (as if frozen).
+
+        :param loss: A 0-d loss
+        """
+        group = self.optimizer.param_groups[0]
+        if not (self.is_plain_adam and group["fused"]):
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+            return
+        adam = self._current_tensors()
+        grads = list(th.autograd.grad(loss, adam.params))
+        th._foreach_add_(adam.steps, 1)
+        beta1, beta2 = adam.betas
+        th._fused_adam_(adam.params, grads, adam.exp_avgs, adam.exp_avg_sqs, [], adam.steps, lr=float(group["lr"]),
+                        beta1=beta1, beta2=beta2, weight_decay=adam.weight_decay, eps=adam.eps, amsgrad=False,
+                        maximize=False)  # fmt: skip
 
 
 @th.no_grad()

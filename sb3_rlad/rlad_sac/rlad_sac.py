@@ -65,13 +65,20 @@ class RLADSAC(RLADAlgorithm, SAC):
     def _setup_model(self) -> None:
         super()._setup_model()
         self._compiled_update = compile_step(self._functional_update) if self.compile_update else None
-        # The compiled update's optimizers: the actor's, the critic's and the entropy coefficient's (if learned)
-        optimizers = [self.actor.optimizer, self.critic.optimizer, self.ent_coef_optimizer]
-        self._functional_adams = [None if optimizer is None else FunctionalAdam(optimizer) for optimizer in optimizers]
+        self._actor_adam = FunctionalAdam(self.actor.optimizer)
+        self._critic_adam = FunctionalAdam(self.critic.optimizer)
+        self._ent_coef_adam = None if self.ent_coef_optimizer is None else FunctionalAdam(self.ent_coef_optimizer)
         self._adam_tensors: list[AdamTensors | None] = []
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_compiled_update", "_functional_adams", "_adam_tensors"]
+        return [
+            *super()._excluded_save_params(),
+            "_compiled_update",
+            "_actor_adam",
+            "_critic_adam",
+            "_ent_coef_adam",
+            "_adam_tensors",
+        ]
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         # The optimizers' tensors and learning rates (set by the schedule at the start of train()) for this call
@@ -83,7 +90,8 @@ class RLADSAC(RLADAlgorithm, SAC):
             self._eager_gradient_step(data)
             return
         if not self._adam_tensors:
-            self._adam_tensors = [None if adam is None else adam.tensors() for adam in self._functional_adams]
+            adams = [self._actor_adam, self._critic_adam, self._ent_coef_adam]
+            self._adam_tensors = [None if adam is None else adam.tensors() for adam in adams]
         # Drawn here in the eager step's order, so that the compiled graph uses the same random numbers
         noise = th.empty_like(data.actions).normal_()
         next_noise = th.empty_like(data.actions).normal_()
@@ -143,15 +151,11 @@ class RLADSAC(RLADAlgorithm, SAC):
 
         current_q_values = self.critic(data.observations, data.actions)
         critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
-        self.critic.optimizer.zero_grad()
-        critic_loss.backward()
-        self.critic.optimizer.step()
+        self._critic_adam.descend(critic_loss)
 
         with frozen(self.critic):
             actor_loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-        self.actor.optimizer.step()
+            self._actor_adam.descend(actor_loss)
         losses.update(critic_loss=critic_loss, actor_loss=actor_loss, ent_coef=ent_coef.mean(), **critic_logs)
         self._finish_update(losses, th.cat(current_q_values, dim=1))
 
