@@ -200,7 +200,9 @@ def plot_pendulum_q(table: pd.DataFrame, path: str | Path) -> Path:
             mesh = axis.pcolormesh(image.columns, image.index, image.to_numpy(), vmin=vmin, vmax=vmax, shading="auto")
             axis.set_title(model if row == 0 else "")
             axis.set_xlabel("angle (rad, 0 = upright)")
-            fixed = rows["fixed"].iloc[0]
-            axis.set_ylabel(f"angular velocity (torque {fixed:g})" if grid == "velocity" else f"torque (velocity {fixed:g})")
+            if column == 0:
+                fixed = rows["fixed"].iloc[0]
+                label = f"angular velocity (torque {fixed:g})" if grid == "velocity" else f"torque (velocity {fixed:g})"
+                axis.set_ylabel(label)
         figure.colorbar(mesh, ax=list(axes[row]), label="Q(s, a)")
     return _save(figure, table, path)
