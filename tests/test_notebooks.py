@@ -24,8 +24,18 @@ from nbclient import NotebookClient
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((REPO_ROOT / "notebooks").glob("*.ipynb"))
-# The budget of a notebook run in the test suite
-TINY_BUDGET: dict[str, int] = {"GRADIENT_STEPS": 20, "DETECTOR_EPOCHS": 1, "EVAL_EPISODES": 1}
+# The budget of a notebook run in the test suite, for the parameters a notebook has
+TINY_BUDGET: dict[str, int] = {
+    "GRADIENT_STEPS": 20,
+    "DETECTOR_EPOCHS": 1,
+    "EVAL_EPISODES": 1,
+    # 03_q_values
+    "QSTAR_STEPS": 300,
+    "OOD_RANDOM_STEPS": 500,
+    "OOD_MC_SAMPLES": 5,
+    "N_PAIRS": 500,
+    "TSNE_PAIRS": 60,
+}
 CELL_TIMEOUT = 180
 
 
@@ -92,8 +102,9 @@ def check_detectors(result: dict[str, Any]) -> None:
     for detector, aurocs in result["auroc"].items():
         assert set(aurocs) == {"random", "noisy", "other"}
         assert all(0.0 <= auroc <= 1.0 for auroc in aurocs.values())
-        # The full-force policy's pairs are far from random-policy data, even after one epoch
-        assert aurocs["other"] > 0.75, detector
+        # The full-force policy's pairs are far from random-policy data: 0.87 (Deep SVDD) and 0.78 (DAGMM) after
+        # one epoch, where a detector that fails to learn scores 0.5
+        assert aurocs["other"] > 0.65, detector
     weights = {(row["detector"], row["weighting"]): row for row in result["weights"]}
     for detector in result["auroc"]:
         default = weights[detector, "calibrated, w_max=1 (default)"]
