@@ -73,8 +73,6 @@ def benchmark_env(env: str, detectors: list[str], fit_threads: int) -> list[dict
             detector,
             medium.observations[n_fit:],
             medium.actions[n_fit:],
-            medium.action_space.low,
-            medium.action_space.high,
             other=(expert.observations, expert.actions),
         )
         seconds = score_seconds(detector, medium)

@@ -21,7 +21,10 @@ from sb3_rlad.detectors import (
 )
 from sb3_rlad.detectors.__main__ import main
 from sb3_rlad.detectors.base import FILE_FORMAT, TrainingConfig, _EarlyStopping
+from sb3_rlad.detectors.evaluation import detection_auroc
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
+
+from helpers import RecordingDetector
 
 OBS_DIM, ACTION_DIM = 7, 3
 SMALL_SVDD: dict[str, Any] = {"hidden_sizes": (32,), "rep_dim": 8}
@@ -69,6 +72,17 @@ def test_action_density_flags_actions_wrong_for_their_state() -> None:
     shuffled = rng.permutation(test_actions)
     scores = th.cat([detector.score(test_obs, test_actions), detector.score(test_obs, shuffled)]).numpy()
     assert roc_auc_score(np.r_[np.zeros(500), np.ones(500)], scores) > 0.9
+
+
+def test_auroc_anomalies_follow_the_bounds_of_the_given_actions() -> None:
+    """Buffers hold actions rescaled to [-1, 1]: by default the anomalies stay inside them (the last scored: noisy)."""
+    detector = RecordingDetector(**SMALL_SVDD).fit(gaussian_pairs(500, seed=0), epochs=1, device="cpu")
+    observations, actions = gaussian_pairs(200, seed=1)
+    detection_auroc(detector, observations, np.clip(actions, -1, 1))
+    random_actions = detector.scored[:, OBS_DIM:]
+    assert random_actions.abs().max() <= 1 and random_actions.abs().max() > 0.9
+    detection_auroc(detector, observations, 2 * np.clip(actions, -1, 1), action_low=-2.0, action_high=2.0)
+    assert detector.scored[:, OBS_DIM:].abs().max() > 1.5
 
 
 def test_score_output(detector: BaseDetector) -> None:
@@ -318,6 +332,10 @@ def test_registry_with_a_user_detector(tmp_path: Path) -> None:
         assert th.equal(loaded.score(*data), detector.score(*data))
         with pytest.raises(ValueError, match="already registered"):
             register_detector("centroid", DeepSVDD)
+        redefined = type("CentroidDistance", (CentroidDistance,), {"__module__": CentroidDistance.__module__})
+        redefined.__qualname__ = CentroidDistance.__qualname__
+        register_detector("centroid", redefined)  # the same class defined again, as a re-run notebook cell does
+        assert make_detector("centroid").__class__ is redefined
     finally:
         DETECTOR_REGISTRY.pop("centroid")
     with pytest.raises(ValueError, match="Unknown detector 'centroid'"):

@@ -1,7 +1,7 @@
 """Anomaly detectors on (observation, action) pairs, the first stage of RLAD."""
 
 from sb3_rlad.detectors.action_density import ActionDensity
-from sb3_rlad.detectors.base import BaseDetector
+from sb3_rlad.detectors.base import BaseDetector, TrainingConfig, mlp
 from sb3_rlad.detectors.dagmm import DAGMM
 from sb3_rlad.detectors.deep_svdd import DeepSVDD
 from sb3_rlad.detectors.pyod_adapter import PyODDetector
@@ -19,7 +19,9 @@ __all__ = [
     "DeepSVDD",
     "DetectorFileError",
     "PyODDetector",
+    "TrainingConfig",
     "load_detector",
     "make_detector",
+    "mlp",
     "register_detector",
 ]

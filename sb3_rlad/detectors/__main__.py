@@ -131,8 +131,6 @@ def _evaluate(args: argparse.Namespace) -> None:
         detector,
         buffer.observations[start:],
         buffer.actions[start:],
-        buffer.action_space.low,
-        buffer.action_space.high,
         other=other,
         noise_std=args.noise_std,
         seed=args.seed,

@@ -26,8 +26,8 @@ def detection_auroc(
     detector: BaseDetector,
     observations: ArrayLike,
     actions: ArrayLike,
-    action_low: np.ndarray,
-    action_high: np.ndarray,
+    action_low: np.ndarray | float = -1.0,
+    action_high: np.ndarray | float = 1.0,
     *,
     other: tuple[ArrayLike, ArrayLike] | None = None,
     noise_std: float = 0.3,
@@ -41,8 +41,9 @@ def detection_auroc(
     :param detector: A fitted detector
     :param observations: Normal (held-out) observations, shape (n, obs_dim)
     :param actions: Their actions, shape (n, action_dim)
-    :param action_low: Lower action bounds
-    :param action_high: Upper action bounds
+    :param action_low: Lower bounds of the actions as given: the default suits an ``OfflineReplayBuffer``'s
+        actions, which are rescaled to [-1, 1]
+    :param action_high: Upper bounds of the actions as given
     :param other: Optional (observations, actions) of another dataset of the same env
     :param noise_std: Standard deviation of the action noise
     :param seed: Seed of the synthetic anomalies
@@ -51,8 +52,8 @@ def detection_auroc(
     generator = th.Generator().manual_seed(seed)
     observations = th.as_tensor(observations, dtype=th.float32).cpu()
     actions = th.as_tensor(actions, dtype=th.float32).cpu()
-    low = th.as_tensor(action_low, dtype=th.float32)
-    high = th.as_tensor(action_high, dtype=th.float32)
+    low = th.as_tensor(action_low, dtype=th.float32).expand(actions.shape[1:])
+    high = th.as_tensor(action_high, dtype=th.float32).expand(actions.shape[1:])
     uniform = th.rand(actions.shape, generator=generator)
     anomalies = {
         "random": (observations, low + uniform * (high - low)),

@@ -43,7 +43,9 @@ def register_detector(name: str, detector_class: type[BaseDetector]) -> type[Bas
     if not (isinstance(detector_class, type) and issubclass(detector_class, BaseDetector)):
         raise TypeError(f"A detector must subclass BaseDetector, got {detector_class!r}")
     registered = DETECTOR_REGISTRY.get(name)
-    if registered is not None and registered is not detector_class:
+    # A class defined again (a re-run notebook cell) replaces its earlier definition
+    redefined = registered is not None and _qualified_name(registered) == _qualified_name(detector_class)
+    if registered is not None and registered is not detector_class and not redefined:
         raise ValueError(f"The detector name {name!r} is already registered for {registered.__name__}")
     DETECTOR_REGISTRY[name] = detector_class
     return detector_class
@@ -142,3 +144,7 @@ def _check_contents(path: str, checkpoint: dict[str, Any]) -> None:
     calibration = checkpoint["calibration"]
     if not all(isinstance(calibration.get(key), float) for key in ("median", "spread")):
         raise DetectorFileError(f"{path}: the calibration statistics lack a float median and spread")
+
+
+def _qualified_name(cls: type) -> str:
+    return f"{cls.__module__}.{cls.__qualname__}"
