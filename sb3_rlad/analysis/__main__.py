@@ -19,6 +19,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import torch as th
+
 from sb3_rlad.analysis.figures import pendulum_q_table, plot_pendulum_q, plot_tsne, plot_weight_q_difference, tsne_table
 from sb3_rlad.analysis.ood import MCDropoutAutoencoder, OODExtractor, OODResult, extract_ood
 from sb3_rlad.analysis.qvalues import (
@@ -46,6 +48,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     :return: Exit status: 0 on success, 2 on bad input
     """
     args = _parser().parse_args(argv)
+    if getattr(args, "num_threads", -1) > 0:
+        th.set_num_threads(args.num_threads)
     try:
         COMMANDS[args.command](args)
     except (ValueError, FileNotFoundError, DetectorFileError) as error:
@@ -75,6 +79,7 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument("-o", "--output", required=True, help="output folder")
     common.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     common.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    common.add_argument("--num-threads", type=int, default=-1, help="torch threads (-1: torch's default)")
     dataset = argparse.ArgumentParser(add_help=False)
     dataset.add_argument("--dataset", required=True, help="Minari dataset id (D)")
     with_ood = argparse.ArgumentParser(add_help=False)
