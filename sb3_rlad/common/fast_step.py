@@ -1,6 +1,8 @@
 """
-Pieces of a gradient step that ``torch.compile`` can trace as one graph: Adam written with ``_foreach`` ops
-on an optimizer's own state, and the dynamo setting that lets it trace ``torch.autograd.grad``.
+Faster optimizer steps on an optimizer's own state (so that it saves, loads and resumes as usual): the eager
+step calls fused Adam's kernel directly (:class:`FunctionalAdam`); the compiled step writes Adam with ``_foreach``
+ops (:func:`adam_update`) and compiles the whole gradient step, ``torch.autograd.grad`` included, as one graph
+(:func:`compile_step`).
 """
 
 from collections.abc import Callable
