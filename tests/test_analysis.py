@@ -210,7 +210,7 @@ def test_weight_figure_writes_png_and_csv(tmp_path: Path) -> None:
     path = plot_weight_q_difference(table, tmp_path / "figures" / "weights.png")
     assert path.stat().st_size > 5_000
     written = pd.read_csv(path.with_suffix(".csv"))
-    np.testing.assert_allclose(written["q_difference"], table["q_difference"])
+    np.testing.assert_allclose(written["q_difference"], table["q_difference"], rtol=1e-5)  # 6 significant digits
     assert list(written["model"]) == list(table["model"])
 
 

@@ -37,7 +37,7 @@ def _save(figure: Figure, table: pd.DataFrame, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(figure)
-    table.to_csv(path.with_suffix(".csv"), index=False)
+    table.to_csv(path.with_suffix(".csv"), index=False, float_format="%.6g")
     return path
 
 
