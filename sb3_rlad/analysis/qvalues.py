@@ -196,9 +196,7 @@ class QFunction:
             raise ValueError(f"{type(self.model).__name__} has no detector weighting: only an RLAD model has weights")
         assert isinstance(self.model, RLADAlgorithm)
         obs, scaled = self.model_inputs(observations, actions)
-        weights = self.model.bootstrap_weights(obs, scaled)
-        assert weights is not None
-        return weights.squeeze(1).cpu().numpy().astype(np.float64)
+        return self.model.sample_weights(obs, scaled).cpu().numpy().astype(np.float64)
 
 
 def algorithm_class(algo: str) -> type[BaseAlgorithm]:

@@ -277,8 +277,17 @@ class RLADAlgorithm(OfflineAlgorithm):
             return None
         if self.actor_weighting == "next":
             return bootstrap_weights
-        assert self.detector is not None
-        return self._weighting(self.detector.score(observations, actions_pi.detach())).unsqueeze(1)
+        return self.sample_weights(observations, actions_pi.detach()).unsqueeze(1)
+
+    def sample_weights(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """
+        :param observations: Observations as the model sees them (after the dataset's transforms)
+        :param actions: Actions in the model's [-1, 1] scale
+        :return: The weights f(score(s, a)) of the model's detector and weighting, shape (n,), no gradient
+        """
+        if self.detector is None:
+            raise ValueError(f"This {type(self).__name__} has no detector: fit one (learn() or fit_detector()) or load one")
+        return self._weighting(self.detector.score(observations, actions))
 
     # Logging and the divergence guard, without a host sync per update
 
