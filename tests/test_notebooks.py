@@ -125,9 +125,30 @@ def check_extending(result: dict[str, Any]) -> None:
     assert all(math.isfinite(score) for score in result["normalized_score"].values())
 
 
+def check_q_values(result: dict[str, Any]) -> None:
+    models = ["offline SAC", "RLADSAC Deep SVDD", "CQL"]
+    assert result["num_timesteps"] == dict.fromkeys(models, TINY_BUDGET["GRADIENT_STEPS"])
+    assert len(result["grid_points"]) == 1, "every model, Q* included, on the same grids"
+    assert 0 <= result["n_ood"] <= result["n_candidates"] and result["n_candidates"] >= TINY_BUDGET["OOD_RANDOM_STEPS"]
+    rows = {(row["model"], row["set"]): row for row in result["summary"]}
+    sets = ["D", "D_ood"] if result["n_ood"] else ["D"]
+    assert set(rows) == {(model, set_name) for model in models for set_name in sets}
+    for model in models:
+        row = rows[model, "D"]
+        assert row["n"] == TINY_BUDGET["N_PAIRS"]
+        assert row["mean_q_difference"] == pytest.approx(row["mean_q"] - row["mean_q_star"])
+        assert row["mean_abs_q_difference"] >= abs(row["mean_q_difference"]) - 1e-9
+        assert 0.0 <= row["frac_overestimated"] <= 1.0
+        # Offline SAC and CQL carry RLADSAC's weights: calibrated Deep SVDD weights, capped at 1, below it on average
+        assert row["mean_weight"] == pytest.approx(rows["RLADSAC Deep SVDD", "D"]["mean_weight"])
+        assert 0.0 < row["mean_weight"] < 1.0
+    assert result["tsne_sets"]["D"] == TINY_BUDGET["TSNE_PAIRS"]
+
+
 SUMMARY_CHECKS: dict[str, Callable[[dict[str, Any]], None]] = {
     "01_quickstart": check_quickstart,
     "02_detectors": check_detectors,
+    "03_q_values": check_q_values,
     "04_extending": check_extending,
 }
 
