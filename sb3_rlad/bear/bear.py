@@ -12,7 +12,7 @@ from stable_baselines3.common.utils import update_learning_rate
 from sb3_rlad.bear.policies import BEARPolicy, BehaviourVAE, MlpPolicy
 from sb3_rlad.common.distributions import actor_log_prob, sample_squashed_gaussian
 from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, no_weighting, weighted_mean, weighted_mse
+from sb3_rlad.common.rlad import RLADAlgorithm, frozen, no_weighting, weighted_ensemble_mse, weighted_mean
 
 MMDKernel = Literal["laplacian", "gaussian"]
 SelfRLADBEAR = TypeVar("SelfRLADBEAR", bound="RLADBEAR")
@@ -216,8 +216,7 @@ class RLADBEAR(RLADAlgorithm, SAC):
             target_q_values, next_actions = self._target(data)
             weights = self.bootstrap_weights(data.next_observations, next_actions)
         current_q_values = self.critic(data.observations, data.actions)
-        critic_loss = sum(weighted_mse(current_q, target_q_values, weights) for current_q in current_q_values)
-        assert isinstance(critic_loss, th.Tensor)
+        critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, weights)
         self.critic.optimizer.zero_grad()
         critic_loss.backward()
         self.critic.optimizer.step()

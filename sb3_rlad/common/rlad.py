@@ -1,7 +1,7 @@
 """The RLAD weighting, shared by every RLAD algorithm: detector, score -> weight map, logs, divergence guard."""
 
 import os
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Literal, TypeVar
@@ -60,6 +60,18 @@ def weighted_mse(prediction: th.Tensor, target: th.Tensor, weights: th.Tensor | 
     if weights is None:
         return F.mse_loss(prediction, target)
     return (weights * (prediction - target) ** 2).mean()
+
+
+def weighted_ensemble_mse(predictions: Iterable[th.Tensor], target: th.Tensor, weights: th.Tensor | None) -> th.Tensor:
+    """
+    :param predictions: Each critic's Q-values, shape (batch, 1) each (or one (n_critics, batch, 1) tensor)
+    :param target: Shape (batch, 1)
+    :param weights: Shape (batch, 1), or None for the plain mean squared errors
+    :return: ``sum_j weighted_mse(predictions_j, target, weights)``, the critic ensemble's loss
+    """
+    loss = sum(weighted_mse(prediction, target, weights) for prediction in predictions)
+    assert isinstance(loss, th.Tensor)
+    return loss
 
 
 def weighted_mean(values: th.Tensor, weights: th.Tensor | None) -> th.Tensor:

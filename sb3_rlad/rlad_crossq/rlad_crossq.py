@@ -8,7 +8,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_mean, weighted_mse
+from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse, weighted_mean
 from sb3_rlad.common.target_update import TargetUpdater
 
 SelfRLADCrossQ = TypeVar("SelfRLADCrossQ", bound="RLADCrossQ")
@@ -79,8 +79,7 @@ class RLADCrossQ(RLADAlgorithm, CrossQ):
             next_q_values = next_q_values - ent_coef * next_log_prob
             target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_q_values
 
-        critic_loss = 0.5 * sum(weighted_mse(current_q, target_q_values, weights) for current_q in current_q_values)
-        assert isinstance(critic_loss, th.Tensor)
+        critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)
         self.critic.optimizer.zero_grad()
         critic_loss.backward()
         self.critic.optimizer.step()

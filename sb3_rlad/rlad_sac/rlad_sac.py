@@ -9,7 +9,7 @@ from stable_baselines3.sac.policies import CnnPolicy, MlpPolicy, MultiInputPolic
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
 from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, gradient_descent
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_mean, weighted_mse
+from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse, weighted_mean
 
 SelfRLADSAC = TypeVar("SelfRLADSAC", bound="RLADSAC")
 
@@ -187,8 +187,7 @@ class RLADSAC(RLADAlgorithm, SAC):
         :param weights: The bootstrap weights w(s', a'), or None
         :return: The critic loss ``1/2 sum_j mean_b[w_b (Q_j(s_b, a_b) - y_b)^2]`` and extra statistics to log (none)
         """
-        critic_loss = 0.5 * sum(weighted_mse(current_q, target_q_values, weights) for current_q in current_q_values)
-        assert isinstance(critic_loss, th.Tensor)
+        critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)
         return critic_loss, {}
 
     def _actor_loss(

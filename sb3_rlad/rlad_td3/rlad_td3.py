@@ -6,7 +6,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.td3.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_mean, weighted_mse
+from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse, weighted_mean
 from sb3_rlad.common.target_update import TargetUpdater
 
 SelfRLADTD3 = TypeVar("SelfRLADTD3", bound="RLADTD3")
@@ -69,8 +69,7 @@ class RLADTD3(RLADAlgorithm, TD3):
             weights = self.bootstrap_weights(data.next_observations, next_actions)
 
         current_q_values = self.critic(data.observations, data.actions)
-        critic_loss = sum(weighted_mse(current_q, target_q_values, weights) for current_q in current_q_values)
-        assert isinstance(critic_loss, th.Tensor)
+        critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, weights)
         self.critic.optimizer.zero_grad()
         critic_loss.backward()
         self.critic.optimizer.step()
