@@ -46,10 +46,12 @@ def fitted() -> dict[str, BaseDetector]:
         "deep_svdd": DeepSVDD(**SMALL_SVDD).fit(data, **FIT_KWARGS),
         "dagmm": DAGMM(**SMALL_DAGMM).fit(data, **FIT_KWARGS),
         "action_density": ActionDensity(**SMALL_DENSITY).fit(data, **FIT_KWARGS),
+        "deep_svdd_residual": DeepSVDD(**SMALL_SVDD, action_features="residual").fit(data, **FIT_KWARGS),
+        "dagmm_residual": DAGMM(**SMALL_DAGMM, action_features="residual").fit(data, **FIT_KWARGS),
     }
 
 
-@pytest.fixture(params=["deep_svdd", "dagmm", "action_density"])
+@pytest.fixture(params=["deep_svdd", "dagmm", "action_density", "deep_svdd_residual", "dagmm_residual"])
 def detector(request: pytest.FixtureRequest, fitted: dict[str, BaseDetector]) -> BaseDetector:
     return fitted[request.param]
 
@@ -61,17 +63,54 @@ def test_far_points_score_above_near_points(detector: BaseDetector) -> None:
     assert roc_auc_score(labels, th.cat([near_scores, far_scores]).numpy()) > 0.95
 
 
-def test_action_density_flags_actions_wrong_for_their_state() -> None:
-    """a = sin(3 s_0) + noise: a shuffled action is typical on its own, but not at its state."""
+def shuffled_action_auroc(detector: BaseDetector, epochs: int) -> float:
+    """
+    Fit on a = sin(3 s_0) + noise, where a shuffled action is typical on its own but not at its state;
+    return the AUROC of held-out pairs against the same states with shuffled actions.
+    """
     rng = np.random.default_rng(0)
     observations = rng.uniform(-1, 1, (4000, 2)).astype(np.float32)
     actions = (np.sin(3 * observations[:, :1]) + 0.05 * rng.normal(size=(4000, 1))).astype(np.float32)
-    detector = ActionDensity(**SMALL_DENSITY).fit((observations, actions), epochs=30, batch_size=128, seed=0, device="cpu")
+    detector.fit((observations[:-500], actions[:-500]), epochs=epochs, batch_size=128, seed=0, device="cpu")
     assert detector.action_dim == 1
     test_obs, test_actions = observations[-500:], actions[-500:]
     shuffled = rng.permutation(test_actions)
     scores = th.cat([detector.score(test_obs, test_actions), detector.score(test_obs, shuffled)]).numpy()
-    assert roc_auc_score(np.r_[np.zeros(500), np.ones(500)], scores) > 0.9
+    return float(roc_auc_score(np.r_[np.zeros(500), np.ones(500)], scores))
+
+
+def test_action_density_flags_actions_wrong_for_their_state() -> None:
+    assert shuffled_action_auroc(ActionDensity(**SMALL_DENSITY), epochs=40) > 0.9
+
+
+@pytest.mark.parametrize("detector_class, kwargs", [(DeepSVDD, SMALL_SVDD), (DAGMM, SMALL_DAGMM)])
+def test_residual_action_features_flag_actions_wrong_for_their_state(
+    detector_class: type[BaseDetector], kwargs: dict[str, Any]
+) -> None:
+    raw = shuffled_action_auroc(detector_class(**kwargs), epochs=10)
+    residual = shuffled_action_auroc(detector_class(**kwargs, action_features="residual"), epochs=10)
+    assert residual > 0.9 and residual > raw + 0.1, (raw, residual)
+
+
+def test_residual_scores_are_the_detector_on_the_residuals(fitted: dict[str, BaseDetector]) -> None:
+    """Scoring composes the action model and the detector the way training did, with the same standardization."""
+    svdd = fitted["deep_svdd_residual"]
+    assert isinstance(svdd, DeepSVDD) and svdd.action_model is not None
+    observations, actions = gaussian_pairs(256, seed=4)
+    standardized = (th.as_tensor(np.concatenate([observations, actions], axis=1)) - svdd.input_mean) / svdd.input_std
+    with th.no_grad():
+        output = svdd.action_model(standardized[:, :OBS_DIM])
+        mean, log_std = output[:, 1 : 1 + ACTION_DIM], output[:, 1 + ACTION_DIM :].clamp(-5.0, 2.0)
+        residuals = (standardized[:, OBS_DIM:] - mean) / log_std.exp()
+        embedding = svdd.encoder(th.cat([standardized[:, :OBS_DIM], residuals], dim=1))
+    expected = (embedding - svdd.center).square().sum(dim=1)
+    assert th.allclose(svdd.score(observations, actions), expected, rtol=1e-4, atol=1e-5)
+    assert svdd.fit_metadata["action_model_losses"][-1] < svdd.fit_metadata["action_model_losses"][0]
+
+
+def test_action_features_are_checked() -> None:
+    with pytest.raises(ValueError, match="action_features must be 'raw' or 'residual', got 'conditional'"):
+        DeepSVDD(action_features="conditional")  # type: ignore[arg-type]
 
 
 def test_auroc_anomalies_follow_the_bounds_of_the_given_actions() -> None:

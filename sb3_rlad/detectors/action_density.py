@@ -1,16 +1,12 @@
 """A conditional detector: the negative log-likelihood of the action under a mixture density model of p(a | s)."""
 
-import math
 from typing import Any, ClassVar
 
 import torch as th
-import torch.nn.functional as F
-from torch import nn
 
 from sb3_rlad.common.weights import Calibration
-from sb3_rlad.detectors.base import BaseDetector, TrainingConfig, mlp
-
-LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
+from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
+from sb3_rlad.detectors.networks import action_mixture, mixture_density_network
 
 
 class ActionDensity(BaseDetector):
@@ -62,22 +58,14 @@ class ActionDensity(BaseDetector):
 
     def _build(self, input_dim: int) -> None:
         assert self.action_dim is not None
-        self.obs_dim = input_dim - self.action_dim
-        n_outputs = self.n_components * (1 + 2 * self.action_dim)
-        self.network: nn.Sequential = mlp([self.obs_dim, *self.hidden_sizes, n_outputs], activation=nn.ReLU)
+        obs_dim = input_dim - self.action_dim
+        self.network = mixture_density_network(obs_dim, self.action_dim, self.hidden_sizes, self.n_components)
 
     def _log_likelihood(self, standardized: th.Tensor) -> th.Tensor:
         """``log p(a | s)`` of standardized (s, a) rows, shape (n,)."""
-        observations, actions = standardized.split([self.obs_dim, standardized.shape[1] - self.obs_dim], dim=1)
-        n_components, action_dim = self.n_components, actions.shape[1]
-        logits, means, log_stds = self.network(observations).split(
-            [n_components, n_components * action_dim, n_components * action_dim], dim=1
-        )
-        means = means.view(-1, n_components, action_dim)
-        log_stds = log_stds.view(-1, n_components, action_dim).clamp(self.min_log_std, self.max_log_std)
-        z = (actions.unsqueeze(1) - means) * th.exp(-log_stds)
-        component_log_likelihoods = -(0.5 * z.square() + log_stds + LOG_SQRT_2PI).sum(dim=2)
-        return th.logsumexp(F.log_softmax(logits, dim=1) + component_log_likelihoods, dim=1)
+        observations, actions = self._split_pairs(standardized)
+        mixture = action_mixture(self.network, observations, self.n_components, self.min_log_std, self.max_log_std)
+        return mixture.log_likelihood(actions)
 
     def _loss(self, standardized: th.Tensor) -> th.Tensor:
         return -self._log_likelihood(standardized).mean()

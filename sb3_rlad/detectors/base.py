@@ -1,7 +1,6 @@
 """Base class of the anomaly detectors: data handling, training loop, calibration, weights and saving."""
 
 import inspect
-import itertools
 import math
 import os
 import tempfile
@@ -10,7 +9,7 @@ import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, TypeVar, Union
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, NamedTuple, TypeVar, Union
 
 import numpy as np
 import torch as th
@@ -18,6 +17,7 @@ from stable_baselines3.common.utils import get_device
 from torch import nn
 
 from sb3_rlad.common.weights import Calibration, ScoreWeighting, WeightFunction
+from sb3_rlad.detectors.networks import action_mixture, mixture_density_network
 
 if TYPE_CHECKING:
     from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
@@ -34,6 +34,7 @@ SelfBaseDetector = TypeVar("SelfBaseDetector", bound="BaseDetector")
 ArrayLike = np.ndarray | th.Tensor
 DetectorData = Union[tuple[ArrayLike, ArrayLike], "OfflineReplayBuffer"]
 LossFunction = Callable[[th.Tensor], th.Tensor]
+ActionFeatures = Literal["raw", "residual"]
 
 FILE_FORMAT = "sb3_rlad.detector"
 # Version 2 added the action dimension (the observation/action split of the inputs)
@@ -42,6 +43,12 @@ FORMAT_VERSION = 2
 MIN_INPUT_STD = 1e-6
 # Samples per chunk when a whole data set goes through a network without gradients
 CHUNK_SIZE = 65_536
+# The Gaussian action model of action_features="residual": hidden widths (ReLU), log-std bounds (standardized
+# action units), and its own optimizer settings, whatever the detector's
+ACTION_MODEL_HIDDEN_SIZES = (256, 256)
+ACTION_MODEL_LOG_STD_BOUNDS = (-5.0, 2.0)
+ACTION_MODEL_BATCH_SIZE = 256
+ACTION_MODEL_LR = 1e-3
 
 
 class TrainingConfig(NamedTuple):
@@ -65,6 +72,10 @@ class BaseDetector(nn.Module, ABC):
     :param validation_fraction: Fraction of the data held out for early stopping (0 disables it)
     :param patience: Epochs without a validation improvement before training stops
     :param weight_decay: L2 penalty of the optimizer
+    :param action_features: ``"raw"``: the detector sees the standardized (s, a) pairs (DESIGN.md, the paper);
+        ``"residual"``: ``fit()`` first fits a Gaussian action model ``N(mu(s), diag sigma(s)^2)`` (an MLP
+        with ``ACTION_MODEL_HIDDEN_SIZES``, maximum likelihood) and the detector sees ``(s, (a - mu(s)) / sigma(s))``
+        instead, so an action that is typical on its own but not at its state lies far from the data
     """
 
     # Calibration and weight function that ``weighting()`` uses by default
@@ -76,13 +87,23 @@ class BaseDetector(nn.Module, ABC):
     default_gradient_steps: ClassVar[int] = 5_000
     max_default_epochs: ClassVar[int] = 100
 
-    def __init__(self, validation_fraction: float = 0.1, patience: int = 5, weight_decay: float = 1e-6) -> None:
+    def __init__(
+        self,
+        validation_fraction: float = 0.1,
+        patience: int = 5,
+        weight_decay: float = 1e-6,
+        action_features: ActionFeatures = "raw",
+    ) -> None:
         super().__init__()
         if not 0.0 <= validation_fraction < 1.0:
             raise ValueError(f"validation_fraction must be in [0, 1), got {validation_fraction}")
+        if action_features not in ("raw", "residual"):
+            raise ValueError(f"action_features must be 'raw' or 'residual', got {action_features!r}")
         self.validation_fraction = validation_fraction
         self.patience = patience
         self.weight_decay = weight_decay
+        self.action_features = action_features
+        self.action_model: nn.Module | None = None
         self.input_dim: int | None = None
         self.action_dim: int | None = None
         self.register_buffer("input_mean", th.zeros(0), persistent=False)
@@ -166,14 +187,15 @@ class BaseDetector(nn.Module, ABC):
         lr = lr or self.default_lr
         start = time.perf_counter()
         self.calibration_stats = {}
+        config = TrainingConfig(epochs, batch_size, lr, progress_bar)
         with _seeded(seed, device):
             self._set_standardization(inputs)
-            self._build(inputs.shape[1])
+            self._build_networks(inputs.shape[1])
             self.to(device)
-            standardized = (inputs - self.input_mean) / self.input_std
-            train, validation = self._split(standardized)
-            history = self._train_standardized(train, validation, TrainingConfig(epochs, batch_size, lr, progress_bar))
-            del standardized, train, validation
+            train, validation = self._split((inputs - self.input_mean) / self.input_std)
+            history = self._fit_action_model(train, validation, config)
+            history.update(self._train_standardized(train, validation, config))
+            del train, validation
             self.eval()
             self._prepare_scoring()
             self._calibrate(inputs)
@@ -197,7 +219,7 @@ class BaseDetector(nn.Module, ABC):
         :param actions: Shape (n, action_dim)
         :return: Float32 tensor of shape (n,) on the detector's device
         """
-        return self._score(self._concat_inputs(observations, actions))
+        return self._score_inputs(self._concat_inputs(observations, actions))
 
     def weighting(
         self,
@@ -273,7 +295,7 @@ class BaseDetector(nn.Module, ABC):
         """
         input_dim = checkpoint["input_dim"]
         self.action_dim = checkpoint["action_dim"]
-        self._build(input_dim)
+        self._build_networks(input_dim)
         self.input_dim = input_dim
         self.input_mean = checkpoint["input_stats"]["mean"].float()
         self.input_std = checkpoint["input_stats"]["std"].float()
@@ -413,9 +435,66 @@ class BaseDetector(nn.Module, ABC):
         order = th.randperm(len(inputs), device=inputs.device)
         return inputs[order[n_validation:]], inputs[order[:n_validation]]
 
+    def _build_networks(self, input_dim: int) -> None:
+        if self.action_features == "residual":
+            assert self.action_dim is not None
+            self.action_model = mixture_density_network(
+                input_dim - self.action_dim, self.action_dim, ACTION_MODEL_HIDDEN_SIZES, n_components=1
+            )
+        self._build(input_dim)
+
+    def _action_model_loss(self, standardized: th.Tensor) -> th.Tensor:
+        observations, actions = self._split_pairs(standardized)
+        assert self.action_model is not None
+        return -action_mixture(self.action_model, observations, 1, *ACTION_MODEL_LOG_STD_BOUNDS).log_likelihood(actions).mean()
+
+    def _fit_action_model(self, train: th.Tensor, validation: th.Tensor, config: TrainingConfig) -> dict[str, Any]:
+        """``action_features="residual"``: fit the action model, then replace the actions of ``train`` and
+        ``validation`` (in place) by their residuals."""
+        if self.action_model is None:
+            return {}
+        losses = self._run_phase(
+            self._action_model_loss,
+            list(self.action_model.parameters()),
+            train,
+            validation,
+            config._replace(batch_size=ACTION_MODEL_BATCH_SIZE, lr=ACTION_MODEL_LR),
+            "Action model",
+        )
+        self.eval()
+        for standardized in (train, validation):
+            for chunk in standardized.split(CHUNK_SIZE):
+                self._split_pairs(chunk)[1].copy_(self._action_residuals(chunk))
+        return {"action_model_losses": losses}
+
+    @th.no_grad()
+    def _action_residuals(self, standardized: th.Tensor) -> th.Tensor:
+        """``(a - mu(s)) / sigma(s)`` of standardized (s, a) rows under the action model."""
+        observations, actions = self._split_pairs(standardized)
+        assert self.action_model is not None
+        mixture = action_mixture(self.action_model, observations, 1, *ACTION_MODEL_LOG_STD_BOUNDS)
+        return (actions - mixture.means[:, 0]) * th.exp(-mixture.log_stds[:, 0])
+
+    def _split_pairs(self, inputs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """(observations, actions) columns of concatenated rows."""
+        assert self.action_dim is not None
+        n_obs = inputs.shape[1] - self.action_dim
+        return inputs[:, :n_obs], inputs[:, n_obs:]
+
+    def _score_inputs(self, inputs: th.Tensor) -> th.Tensor:
+        """Scores of raw concatenated inputs; with residual action features the actions become
+        ``mean_a + std_a * residual``, which the subclass's own standardization maps to the residual."""
+        if self.action_model is None:
+            return self._score(inputs)
+        observations = self._split_pairs(inputs)[0]
+        n_obs = observations.shape[1]
+        residuals = self._action_residuals((inputs - self.input_mean) / self.input_std)
+        actions = th.addcmul(self.input_mean[n_obs:], self.input_std[n_obs:], residuals)
+        return self._score(th.cat((observations, actions), dim=1))
+
     @th.no_grad()
     def _score_in_chunks(self, inputs: th.Tensor) -> th.Tensor:
-        return th.cat([self._score(chunk) for chunk in inputs.split(CHUNK_SIZE)])
+        return th.cat([self._score_inputs(chunk) for chunk in inputs.split(CHUNK_SIZE)])
 
     def _calibrate(self, inputs: th.Tensor) -> None:
         """Store the median and spread of the training scores (the spread is the IQR scaled to a normal std)."""
@@ -508,19 +587,3 @@ def _atomic_torch_save(obj: dict[str, Any], path: str) -> None:
     except BaseException:
         os.unlink(tmp_path)
         raise
-
-
-def mlp(sizes: list[int], activation: type[nn.Module] = nn.Tanh, dropout: float = 0.0) -> nn.Sequential:
-    """
-    :param sizes: Input width, hidden widths, output width
-    :param activation: Activation between the layers
-    :param dropout: Dropout after each activation (0: none)
-    :return: Linear layers with the activation (and dropout) between them and a linear output layer
-    """
-    layers: list[nn.Module] = []
-    for n_in, n_out in itertools.pairwise(sizes[:-1]):
-        layers += [nn.Linear(n_in, n_out), activation()]
-        if dropout > 0:
-            layers.append(nn.Dropout(dropout))
-    layers.append(nn.Linear(sizes[-2], sizes[-1]))
-    return nn.Sequential(*layers)

@@ -7,7 +7,8 @@ import torch as th
 import torch.nn.functional as F
 
 from sb3_rlad.common.weights import Calibration
-from sb3_rlad.detectors.base import CHUNK_SIZE, BaseDetector, TrainingConfig, mlp
+from sb3_rlad.detectors.base import CHUNK_SIZE, ActionFeatures, BaseDetector, TrainingConfig
+from sb3_rlad.detectors.networks import mlp
 
 # Floor on mixture weights, so that log(phi) stays finite for a component no sample chose
 MIN_MIXTURE_WEIGHT = 1e-12
@@ -84,6 +85,8 @@ class DAGMM(BaseDetector):
     :param validation_fraction: Fraction of the data held out for early stopping
     :param patience: Epochs without a validation improvement before training stops
     :param weight_decay: L2 penalty on the weights
+    :param action_features: ``"raw"`` (the paper's (s, a) pairs) or ``"residual"`` (the actions replaced by their
+        residuals under a Gaussian action model fitted first; see ``BaseDetector``)
     """
 
     default_calibration: ClassVar[Calibration] = "zscore"
@@ -103,8 +106,14 @@ class DAGMM(BaseDetector):
         validation_fraction: float = 0.1,
         patience: int = 5,
         weight_decay: float = 0.0,
+        action_features: ActionFeatures = "raw",
     ) -> None:
-        super().__init__(validation_fraction=validation_fraction, patience=patience, weight_decay=weight_decay)
+        super().__init__(
+            validation_fraction=validation_fraction,
+            patience=patience,
+            weight_decay=weight_decay,
+            action_features=action_features,
+        )
         self.hidden_sizes = tuple(hidden_sizes)
         self.latent_dim = latent_dim
         self.estimation_hidden_sizes = tuple(estimation_hidden_sizes)
@@ -155,7 +164,8 @@ class DAGMM(BaseDetector):
         return squared_error.mean() + self.lambda_energy * energy.mean() + self.lambda_cov * inverse_diagonals
 
     def _train_standardized(self, train: th.Tensor, validation: th.Tensor, config: TrainingConfig) -> dict[str, Any]:
-        losses = self._run_phase(self._loss, list(self.parameters()), train, validation, config, "DAGMM")
+        parameters = [*self.encoder.parameters(), *self.decoder.parameters(), *self.estimation.parameters()]
+        losses = self._run_phase(self._loss, parameters, train, validation, config, "DAGMM")
         self._refit_mixture(th.cat((train, validation)))
         return {"losses": losses}
 

@@ -8,7 +8,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from sb3_rlad.common.weights import Calibration
-from sb3_rlad.detectors.base import CHUNK_SIZE, BaseDetector, TrainingConfig
+from sb3_rlad.detectors.base import CHUNK_SIZE, ActionFeatures, BaseDetector, TrainingConfig
 
 # Centre coordinates closer to 0 than this are pushed to +-CENTER_EPS: a zero coordinate is trivially
 # reached by zero weights.
@@ -45,6 +45,8 @@ class DeepSVDD(BaseDetector):
     :param validation_fraction: Fraction of the data held out for early stopping
     :param patience: Epochs without a validation improvement before a phase stops
     :param weight_decay: L2 penalty on the weights
+    :param action_features: ``"raw"`` (the paper's (s, a) pairs) or ``"residual"`` (the actions replaced by their
+        residuals under a Gaussian action model fitted first; see ``BaseDetector``)
     """
 
     default_calibration: ClassVar[Calibration] = "ratio"
@@ -63,8 +65,14 @@ class DeepSVDD(BaseDetector):
         validation_fraction: float = 0.1,
         patience: int = 5,
         weight_decay: float = 1e-6,
+        action_features: ActionFeatures = "raw",
     ) -> None:
-        super().__init__(validation_fraction=validation_fraction, patience=patience, weight_decay=weight_decay)
+        super().__init__(
+            validation_fraction=validation_fraction,
+            patience=patience,
+            weight_decay=weight_decay,
+            action_features=action_features,
+        )
         if objective not in ("one-class", "soft-boundary"):
             raise ValueError(f"objective must be 'one-class' or 'soft-boundary', got {objective!r}")
         if not 0.0 < nu <= 1.0:
