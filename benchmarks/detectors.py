@@ -1,10 +1,14 @@
 """
 Detector benchmark: fit time, scoring time per 256 batch against one SB3 SAC gradient step (same run),
-and detection AUROC on the mini-d4rl medium datasets (DESIGN.md section 3).
+and detection AUROC on the mini-d4rl medium datasets (DESIGN.md section 3). A detector is given as
+``name`` or ``name:action_features`` (``deep_svdd:residual``).
+
+A second table puts the detectors next to the best score there is, on the expert datasets, whose behaviour
+policy is known (the online SAC agents in ``--policies``): ``-log pi(a|s)`` under that policy.
 
     MINARI_DATASETS_PATH=../shared/datasets python benchmarks/detectors.py [--envs hopper halfcheetah] [--skip-1m]
 
-Writes ``benchmarks/results/detectors.json`` and prints a markdown table.
+Writes ``benchmarks/results/detectors.json`` and prints markdown tables.
 """
 
 import argparse
@@ -16,14 +20,53 @@ from pathlib import Path
 import numpy as np
 import torch as th
 from stable_baselines3 import SAC
+from stable_baselines3.common.distributions import SquashedDiagGaussianDistribution
 from stable_baselines3.common.logger import configure
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.detectors import BaseDetector, make_detector
-from sb3_rlad.detectors.evaluation import detection_auroc
+from sb3_rlad.detectors.evaluation import Scorer, detection_auroc
 
 BATCH_SIZE = 256
 RESULTS = Path(__file__).parent / "results" / "detectors.json"
+DEFAULT_DETECTORS = ["deep_svdd", "deep_svdd:residual", "dagmm", "dagmm:residual", "action_density"]
+LABELS = {"deep_svdd": "Deep SVDD", "dagmm": "DAGMM", "action_density": "ActionDensity"}
+
+
+class BehaviourPolicy:
+    """``-log pi(a|s)`` under the SB3 SAC policy that generated a dataset: the score detectors approximate."""
+
+    def __init__(self, path: Path) -> None:
+        self.actor = SAC.load(path, device="cpu").actor
+        distribution = self.actor.action_dist
+        assert isinstance(distribution, SquashedDiagGaussianDistribution)
+        self.distribution: SquashedDiagGaussianDistribution = distribution
+
+    @th.no_grad()
+    def score(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        mean, log_std, _ = self.actor.get_action_dist_params(observations)
+        return -self.distribution.proba_distribution(mean, log_std).log_prob(actions)
+
+
+def make_spec(spec: str) -> BaseDetector:
+    """A detector from ``name`` or ``name:action_features``."""
+    name, _, action_features = spec.partition(":")
+    return make_detector(name, **({"action_features": action_features} if action_features else {}))
+
+
+def label(spec: str) -> str:
+    name, _, action_features = spec.partition(":")
+    return LABELS.get(name, name) + (f", {action_features} actions" if action_features else "")
+
+
+def fit_spec(spec: str, buffer: OfflineReplayBuffer, n_fit: int, fit_threads: int) -> tuple[BaseDetector, float]:
+    """Fit on the first ``n_fit`` pairs with ``fit_threads`` threads; return the detector and the fit seconds."""
+    th.set_num_threads(fit_threads)
+    start = time.perf_counter()
+    detector = make_spec(spec).fit((buffer.observations[:n_fit], buffer.actions[:n_fit]), seed=0, device="cpu")
+    seconds = time.perf_counter() - start
+    th.set_num_threads(1)
+    return detector, seconds
 
 
 def seconds_per_call(function, n_calls: int = 300) -> float:
@@ -63,12 +106,8 @@ def benchmark_env(env: str, detectors: list[str], fit_threads: int) -> list[dict
     th.set_num_threads(1)
     sac_seconds = sac_step_seconds(medium)
     rows = []
-    for name in detectors:
-        th.set_num_threads(fit_threads)
-        start = time.perf_counter()
-        detector = make_detector(name).fit((medium.observations[:n_fit], medium.actions[:n_fit]), seed=0, device="cpu")
-        fit_seconds = time.perf_counter() - start
-        th.set_num_threads(1)
+    for spec in detectors:
+        detector, fit_seconds = fit_spec(spec, medium, n_fit, fit_threads)
         aurocs = detection_auroc(
             detector,
             medium.observations[n_fit:],
@@ -79,7 +118,7 @@ def benchmark_env(env: str, detectors: list[str], fit_threads: int) -> list[dict
         rows.append(
             {
                 "dataset": f"{env}/medium",
-                "detector": name,
+                "detector": label(spec),
                 "pairs x dim": f"{n_fit:,} x {detector.input_dim}",
                 "fit s": f"{fit_seconds:.1f}",
                 "score ms/256": f"{1e3 * seconds:.3f}",
@@ -92,6 +131,36 @@ def benchmark_env(env: str, detectors: list[str], fit_threads: int) -> list[dict
         )
         print(rows[-1], flush=True)
     return rows
+
+
+def expert_rows(env: str, detectors: list[str], policies: Path, fit_threads: int) -> list[dict]:
+    """AUROC (a) and (b) on held-out expert pairs: the detectors fitted on the other 90%, and the behaviour policy."""
+    (policy_path,) = sorted(policies.glob(f"{env}-*.zip"))
+    expert = OfflineReplayBuffer.from_minari(f"mini-d4rl/{env}/expert-v0", device="cpu")
+    n_fit = expert.size() - expert.size() // 10
+    held_out = (expert.observations[n_fit:], expert.actions[n_fit:])
+    scorers: dict[str, Scorer] = {f"behaviour policy ({policy_path.name})": BehaviourPolicy(policy_path)}
+    scorers.update({label(spec): fit_spec(spec, expert, n_fit, fit_threads)[0] for spec in detectors})
+    rows = []
+    for name, scorer in scorers.items():
+        aurocs = detection_auroc(scorer, *held_out)
+        rows.append(
+            {
+                "dataset": f"{env}/expert",
+                "scorer": name,
+                "AUROC (a) random": f"{aurocs['random']:.3f}",
+                "(b) noisy 0.3": f"{aurocs['noisy']:.3f}",
+            }
+        )
+        print(rows[-1], flush=True)
+    return rows
+
+
+def print_table(rows: list[dict]) -> None:
+    print("| " + " | ".join(rows[0]) + " |")
+    print("|" + "---|" * len(rows[0]))
+    for row in rows:
+        print("| " + " | ".join(row.values()) + " |")
 
 
 def million_pair_fit_seconds(fit_threads: int) -> float:
@@ -110,16 +179,21 @@ def million_pair_fit_seconds(fit_threads: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=["hopper", "halfcheetah"])
-    parser.add_argument("--detectors", nargs="+", default=["deep_svdd", "dagmm", "action_density"])
+    parser.add_argument("--detectors", nargs="+", default=DEFAULT_DETECTORS, help="name or name:action_features")
     parser.add_argument("--fit-threads", type=int, default=2)
+    parser.add_argument("--policies", type=Path, default=Path("../shared/policies"), help="the datasets' SB3 SAC agents")
+    parser.add_argument("--skip-expert", action="store_true", help="skip the expert datasets' table")
     parser.add_argument("--skip-1m", action="store_true", help="skip the 1M x 23 Deep SVDD fit timing")
     args = parser.parse_args()
     rows = [row for env in args.envs for row in benchmark_env(env, args.detectors, args.fit_threads)]
-    print("| " + " | ".join(rows[0]) + " |")
-    print("|" + "---|" * len(rows[0]))
-    for row in rows:
-        print("| " + " | ".join(row.values()) + " |")
-    result = {"rows": rows, "fit_threads": args.fit_threads, "score_threads": 1, "cpu_count": os.cpu_count()}
+    result: dict = {"rows": rows, "fit_threads": args.fit_threads, "score_threads": 1, "cpu_count": os.cpu_count()}
+    if not args.skip_expert:
+        result["expert_rows"] = [
+            row for env in args.envs for row in expert_rows(env, args.detectors, args.policies, args.fit_threads)
+        ]
+    print_table(rows)
+    if not args.skip_expert:
+        print_table(result["expert_rows"])
     if not args.skip_1m:
         seconds = million_pair_fit_seconds(args.fit_threads)
         result["deep_svdd_1m_x_23_fit_s"] = round(seconds, 1)

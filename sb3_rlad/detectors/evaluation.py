@@ -1,15 +1,23 @@
 """Detection quality of a fitted detector: AUROC of dataset pairs against synthetic or foreign anomalies."""
 
+from typing import Protocol
+
 import numpy as np
 import torch as th
 from sklearn.metrics import roc_auc_score
 
-from sb3_rlad.detectors.base import CHUNK_SIZE, ArrayLike, BaseDetector
+from sb3_rlad.detectors.base import CHUNK_SIZE, ArrayLike
 
 
-def chunked_scores(detector: BaseDetector, observations: th.Tensor, actions: th.Tensor) -> np.ndarray:
+class Scorer(Protocol):
+    """Anything that scores (observation, action) pairs, higher = more anomalous: a fitted detector, for one."""
+
+    def score(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor: ...
+
+
+def chunked_scores(detector: Scorer, observations: th.Tensor, actions: th.Tensor) -> np.ndarray:
     """
-    :param detector: A fitted detector
+    :param detector: A fitted detector (or any ``Scorer``)
     :param observations: Shape (n, obs_dim)
     :param actions: Shape (n, action_dim)
     :return: Scores as a float64 numpy array, computed in chunks to bound memory
@@ -23,7 +31,7 @@ def chunked_scores(detector: BaseDetector, observations: th.Tensor, actions: th.
 
 
 def detection_auroc(
-    detector: BaseDetector,
+    detector: Scorer,
     observations: ArrayLike,
     actions: ArrayLike,
     action_low: np.ndarray | float = -1.0,
@@ -38,7 +46,7 @@ def detection_auroc(
     ``"random"``: uniform random actions at the same states; ``"noisy"``: the same actions plus
     N(0, noise_std^2) noise, clipped to the bounds; ``"other"``: the pairs of ``other`` (another dataset).
 
-    :param detector: A fitted detector
+    :param detector: A fitted detector (or any ``Scorer``)
     :param observations: Normal (held-out) observations, shape (n, obs_dim)
     :param actions: Their actions, shape (n, action_dim)
     :param action_low: Lower bounds of the actions as given: the default suits an ``OfflineReplayBuffer``'s
