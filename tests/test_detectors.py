@@ -409,12 +409,12 @@ def test_cli_fit_and_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     write_policy_dataset("test/pendulum/policy-v0", seed=0)
     write_policy_dataset("test/pendulum/other-v0", seed=1)
     path = str(tmp_path / "svdd.pt")
-    fit_args = ["fit", "--dataset", "test/pendulum/policy-v0", "--detector", "deep_svdd", "-o", path]
-    assert (
-        main([*fit_args, "--epochs", "3", "--batch-size", "64", "--param", "hidden_sizes=(16,)", "--param", "rep_dim=4"]) == 0
-    )
+    fit_args = ["fit", "--dataset", "test/pendulum/policy-v0", "--detector", "deep_svdd", "-o", path, "--epochs", "3"]
+    params = ["--param", "hidden_sizes=(16,)", "--param", "rep_dim=4", "--param", "action_features=residual"]
+    assert main([*fit_args, "--batch-size", "64", *params]) == 0
     loaded = load_detector(path, device="cpu")
-    assert loaded.get_params()["rep_dim"] == 4
+    assert loaded.get_params()["rep_dim"] == 4 and loaded.get_params()["action_features"] == "residual"
+    assert loaded.action_model is not None and len(loaded.fit_metadata["action_model_losses"]) == 3
     assert loaded.fit_metadata["holdout_start"] == 540
     evaluate_args = ["evaluate", "--detector", path, "--dataset", "test/pendulum/policy-v0"]
     assert main([*evaluate_args, "--other-dataset", "test/pendulum/other-v0"]) == 0
