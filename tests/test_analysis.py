@@ -1,5 +1,7 @@
 """The Q-value analysis toolkit: OOD extraction, Q_difference arithmetic, figures and the command line."""
 
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -212,6 +214,16 @@ def test_weight_figure_writes_png_and_csv(tmp_path: Path) -> None:
     written = pd.read_csv(path.with_suffix(".csv"))
     np.testing.assert_allclose(written["q_difference"], table["q_difference"], rtol=1e-5)  # 6 significant digits
     assert list(written["model"]) == list(table["model"])
+    assert sorted(item.name for item in path.parent.iterdir()) == ["weights.csv", "weights.png"], "no partial files left"
+
+
+def test_the_figure_modules_leave_matplotlib_backend_alone() -> None:
+    """A notebook keeps its inline plots after importing the toolkit."""
+    code = (
+        "import matplotlib; matplotlib.use('svg'); import sb3_rlad.analysis.figures, sb3_rlad.zoo.aggregate; "
+        "print(matplotlib.get_backend())"
+    )
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "svg"
 
 
 def test_tsne_figure_embeds_both_sets(tmp_path: Path) -> None:

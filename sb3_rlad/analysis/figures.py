@@ -4,17 +4,13 @@ The analysis figures: weight vs Q_difference densities (paper figures 2 and 4), 
 with the same stem.
 """
 
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-
-import matplotlib
-
-matplotlib.use("Agg")
 
 import numpy as np
 import pandas as pd
 from gymnasium import spaces
-from matplotlib import pyplot as plt
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from sklearn.manifold import TSNE
@@ -32,12 +28,18 @@ PENDULUM_MAX_TORQUE = 2.0
 
 
 def _save(figure: Figure, table: pd.DataFrame, path: str | Path) -> Path:
-    """Write ``path`` (PNG) and its numbers as the CSV next to it; return the PNG's path."""
+    """
+    Write ``path`` (PNG) and its numbers as the CSV next to it, each through a temporary file; return the PNG's path.
+    Figures are built with matplotlib's object-oriented API, so no pyplot backend is chosen or changed.
+    """
     path = Path(path).with_suffix(".png")
     path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(figure)
-    table.to_csv(path.with_suffix(".csv"), index=False, float_format="%.6g")
+    partial = path.with_name(f".{path.name}.partial")
+    figure.savefig(partial, format="png", dpi=120, bbox_inches="tight")
+    os.replace(partial, path)
+    partial = path.with_name(f".{path.stem}.csv.partial")
+    table.to_csv(partial, index=False, float_format="%.6g")
+    os.replace(partial, path.with_suffix(".csv"))
     return path
 
 
@@ -59,8 +61,8 @@ def plot_weight_q_difference(table: pd.DataFrame, path: str | Path) -> Path:
     weights = table["weight"].to_numpy()
     w_high = float(np.nanmax(weights)) if np.isfinite(weights).any() else 1.0
     y_bins = np.linspace(0.0, w_high * 1.02 + 1e-6, DENSITY_BINS + 1)
-    figure, axes = plt.subplots(2, len(models), figsize=(4.5 * len(models), 5.5), squeeze=False,
-                                sharex=True, gridspec_kw={"height_ratios": [1, 3]})  # fmt: skip
+    figure = Figure(figsize=(4.5 * len(models), 5.5))
+    axes = figure.subplots(2, len(models), squeeze=False, sharex=True, gridspec_kw={"height_ratios": [1, 3]})
     for column, model in enumerate(models):
         marginal, joint = axes[0, column], axes[1, column]
         for colour, set_name in zip(SET_COLOURS, sets, strict=False):
@@ -134,7 +136,8 @@ def plot_tsne(table: pd.DataFrame, path: str | Path, title: str = "") -> Path:
     :param title: Figure title (the dataset)
     :return: The PNG's path
     """
-    figure, axis = plt.subplots(figsize=(5.5, 5))
+    figure = Figure(figsize=(5.5, 5))
+    axis = figure.subplots()
     for colour, set_name in zip(SET_COLOURS, dict.fromkeys(table["set"]), strict=False):
         rows = table[table["set"] == set_name]
         axis.scatter(rows["x"], rows["y"], s=4, alpha=0.6, color=colour, label=f"{set_name} ({len(rows)})")
@@ -190,7 +193,8 @@ def plot_pendulum_q(table: pd.DataFrame, path: str | Path) -> Path:
     :return: The PNG's path
     """
     models, grids = list(dict.fromkeys(table["model"])), list(dict.fromkeys(table["grid"]))
-    figure, axes = plt.subplots(len(grids), len(models), figsize=(4 * len(models) + 1, 3.5 * len(grids)), squeeze=False)
+    figure = Figure(figsize=(4 * len(models) + 1, 3.5 * len(grids)))
+    axes = figure.subplots(len(grids), len(models), squeeze=False)
     for row, grid in enumerate(grids):
         rows = table[table["grid"] == grid]
         vmin, vmax = rows["q"].min(), rows["q"].max()

@@ -10,12 +10,9 @@ the datasets, then mean +- std of those averages).
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
 import numpy as np
 import pandas as pd
-from matplotlib import pyplot as plt
+from matplotlib.figure import Figure
 
 AVERAGE = "average"
 METRICS = ("last", "best")
@@ -88,7 +85,8 @@ def plot_learning_curves(runs: pd.DataFrame, path: Path) -> None:
     datasets = list(dict.fromkeys(runs["dataset"]))
     n_columns = min(3, len(datasets))
     n_rows = -(-len(datasets) // n_columns)
-    figure, axes = plt.subplots(n_rows, n_columns, figsize=(5 * n_columns, 3.5 * n_rows), squeeze=False)
+    figure = Figure(figsize=(5 * n_columns, 3.5 * n_rows))
+    axes = figure.subplots(n_rows, n_columns, squeeze=False)
     for axis, dataset in zip(axes.flat, datasets, strict=False):
         for algo, group in runs[runs["dataset"] == dataset].groupby("algo", sort=False):
             curves = [learning_curve(Path(folder)) for folder in group["folder"]]
@@ -107,5 +105,4 @@ def plot_learning_curves(runs: pd.DataFrame, path: Path) -> None:
     figure.tight_layout()
     tmp_path = path.with_name(f".tmp-{path.name}")
     figure.savefig(tmp_path, format="png", dpi=100)
-    plt.close(figure)
     tmp_path.replace(path)
