@@ -7,7 +7,6 @@ import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
-from stable_baselines3.common.utils import update_learning_rate
 
 from sb3_rlad.bear.policies import BEARPolicy, BehaviourVAE, MlpPolicy
 from sb3_rlad.common.distributions import actor_log_prob, sample_squashed_gaussian
@@ -188,17 +187,13 @@ class RLADBEAR(RLADAlgorithm, SAC):
         lagrange = getattr(self, "lagrange_optimizer", None)  # created after the networks' (see _setup_model)
         return [*super()._optimizers(), self.vae.optimizer, *([] if lagrange is None else [lagrange])]
 
-    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
+    def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
         """``learning_rate`` drives the critic and the entropy coefficient as in SAC; the others keep their constants."""
-        constant = {
+        return {
             self.actor.optimizer: self.actor_learning_rate,
             self.vae.optimizer: self.vae_learning_rate,
             self.lagrange_optimizer: self.lagrange_learning_rate,
         }
-        optimizers = optimizers if isinstance(optimizers, list) else [optimizers]
-        super()._update_learning_rate([optimizer for optimizer in optimizers if optimizer not in constant])
-        for optimizer, learning_rate in constant.items():
-            update_learning_rate(optimizer, learning_rate)
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()

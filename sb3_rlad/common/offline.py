@@ -4,12 +4,13 @@ from collections.abc import Sequence
 from typing import Any, TypeAlias, TypeVar
 
 import minari
+import torch as th
 from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, TrainFreq
-from stable_baselines3.common.utils import get_device
+from stable_baselines3.common.utils import get_device, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rlad.common.env_util import make_env
@@ -98,6 +99,21 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if not isinstance(self.replay_buffer, OfflineReplayBuffer):
             raise ValueError(f"This {type(self).__name__} has no dataset: pass dataset= to load() or call set_dataset()")
         return self.replay_buffer
+
+    def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
+        """
+        :return: The optimizers that follow a learning rate of their own instead of ``learning_rate``, with the
+            current value of each (called at every update; none by default)
+        """
+        return {}
+
+    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
+        """SB3's update from ``learning_rate`` (and its log entry), except for the optimizers with their own rate."""
+        own_rates = self._own_learning_rates()
+        optimizers = optimizers if isinstance(optimizers, list) else [optimizers]
+        super()._update_learning_rate([optimizer for optimizer in optimizers if optimizer not in own_rates])
+        for optimizer, learning_rate in own_rates.items():
+            update_learning_rate(optimizer, learning_rate)
 
     def collect_rollouts(
         self,

@@ -165,14 +165,10 @@ class RLADCQL(RLADSAC):
         optimizers = super()._optimizers()
         return optimizers if self.alpha_prime_optimizer is None else [*optimizers, self.alpha_prime_optimizer]
 
-    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
-        optimizers = optimizers if isinstance(optimizers, list) else [optimizers]
-        actor_optimizers = self._actor_optimizers()
-        super()._update_learning_rate([optimizer for optimizer in optimizers if optimizer not in actor_optimizers])
+    def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
         actor_learning_rate = self.actor_lr_schedule(self._current_progress_remaining)
         self.logger.record("train/actor_learning_rate", actor_learning_rate)
-        for optimizer in actor_optimizers:
-            update_learning_rate(optimizer, actor_learning_rate)
+        return dict.fromkeys(self._actor_optimizers(), actor_learning_rate)
 
     # The gradient step: RLADSAC's, with CQL's target, critic loss and warm start
 

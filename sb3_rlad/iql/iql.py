@@ -7,7 +7,6 @@ import torch as th
 import torch.nn.functional as F
 from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
-from stable_baselines3.common.utils import update_learning_rate
 
 from sb3_rlad.bc.bc import GaussianBC
 from sb3_rlad.common.offline import DatasetLike
@@ -163,14 +162,14 @@ class IQL(GaussianBC):
         losses = {"value_loss": value_loss, "actor_loss": actor_loss, "critic_loss": critic_loss}
         self.record_update(losses, th.cat(current_q_values, dim=1))
 
-    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
-        """SB3's update of the learning rates, then the actor's multiplied by the cosine decay."""
-        super()._update_learning_rate(optimizers)
-        if self.actor_lr_schedule == "cosine":
-            progress_remaining = self._current_progress_remaining
-            actor_lr = self.lr_schedule(progress_remaining) * cosine_decay(progress_remaining)
-            update_learning_rate(self.actor.optimizer, actor_lr)
-            self.logger.record("train/actor_learning_rate", actor_lr)
+    def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
+        """With the cosine schedule, the actor's learning rate is ``learning_rate`` times the cosine decay."""
+        if self.actor_lr_schedule != "cosine":
+            return {}
+        progress_remaining = self._current_progress_remaining
+        actor_lr = self.lr_schedule(progress_remaining) * cosine_decay(progress_remaining)
+        self.logger.record("train/actor_learning_rate", actor_lr)
+        return {self.actor.optimizer: actor_lr}
 
     # Called while the model is set up, before the aliases exist
     def _optimizers(self) -> list[th.optim.Optimizer]:
