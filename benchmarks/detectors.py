@@ -1,7 +1,8 @@
 """
 Detector benchmark: fit time, scoring time per 256 batch against one SB3 SAC gradient step (same run),
-and detection AUROC on the mini-d4rl medium datasets (DESIGN.md section 3). A detector is given as
-``name`` or ``name:action_features`` (``deep_svdd:residual``).
+and detection AUROC on the mini-d4rl medium datasets (DESIGN.md section 3). A detector is given as its
+registered name with input options after a colon: ``deep_svdd``, ``deep_svdd:residual`` (``action_features="residual"``),
+``deep_svdd:atanh`` (``atanh_actions=True``), ``deep_svdd:residual,atanh`` (both).
 
 A second table puts the detectors next to the best score there is, on the expert datasets, whose behaviour
 policy is known (the online SAC agents in ``--policies``): ``-log pi(a|s)`` under that policy.
@@ -16,6 +17,7 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -29,8 +31,13 @@ from sb3_rlad.detectors.evaluation import Scorer, detection_auroc
 
 BATCH_SIZE = 256
 RESULTS = Path(__file__).parent / "results" / "detectors.json"
-DEFAULT_DETECTORS = ["deep_svdd", "deep_svdd:residual", "dagmm", "dagmm:residual", "action_density"]
+DEFAULT_DETECTORS = [
+    *(f"{name}{options}" for name in ("deep_svdd", "dagmm") for options in ("", ":atanh", ":residual", ":residual,atanh")),
+    "action_density",
+    "action_density:atanh",
+]
 LABELS = {"deep_svdd": "Deep SVDD", "dagmm": "DAGMM", "action_density": "ActionDensity"}
+OPTIONS: dict[str, dict[str, Any]] = {"residual": {"action_features": "residual"}, "atanh": {"atanh_actions": True}}
 
 
 class BehaviourPolicy:
@@ -49,14 +56,19 @@ class BehaviourPolicy:
 
 
 def make_spec(spec: str) -> BaseDetector:
-    """A detector from ``name`` or ``name:action_features``."""
-    name, _, action_features = spec.partition(":")
-    return make_detector(name, **({"action_features": action_features} if action_features else {}))
+    """A detector from ``name[:option,...]`` (options: the keys of ``OPTIONS``)."""
+    name, _, options = spec.partition(":")
+    kwargs: dict[str, Any] = {}
+    for option in filter(None, options.split(",")):
+        if option not in OPTIONS:
+            raise ValueError(f"Unknown detector option {option!r} in {spec!r}: expected one of {sorted(OPTIONS)}")
+        kwargs.update(OPTIONS[option])
+    return make_detector(name, **kwargs)
 
 
 def label(spec: str) -> str:
-    name, _, action_features = spec.partition(":")
-    return LABELS.get(name, name) + (f", {action_features} actions" if action_features else "")
+    name, _, options = spec.partition(":")
+    return LABELS.get(name, name) + (f" ({options.replace(',', ' + ')})" if options else "")
 
 
 def fit_spec(spec: str, buffer: OfflineReplayBuffer, n_fit: int, fit_threads: int) -> tuple[BaseDetector, float]:

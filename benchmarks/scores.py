@@ -1,5 +1,6 @@
 """
-D4RL normalized scores of offline SAC and RLADSAC (Deep SVDD, DAGMM) on the project's datasets.
+D4RL normalized scores of offline SAC and RLADSAC (Deep SVDD, DAGMM, and Deep SVDD and ActionDensity
+with the residual / atanh action inputs) on the project's datasets.
 
 Usage::
 
@@ -35,6 +36,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "offline SAC": {"weight_fn": "none"},
     "RLADSAC Deep SVDD": {"detector": "deep_svdd"},
     "RLADSAC DAGMM": {"detector": "dagmm"},
+    "RLADSAC Deep SVDD residual atanh": {
+        "detector": "deep_svdd",
+        "detector_kwargs": {"action_features": "residual", "atanh_actions": True},
+    },
+    "RLADSAC ActionDensity atanh": {"detector": "action_density", "detector_kwargs": {"atanh_actions": True}},
 }
 
 

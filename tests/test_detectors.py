@@ -108,6 +108,31 @@ def test_residual_scores_are_the_detector_on_the_residuals(fitted: dict[str, Bas
     assert svdd.fit_metadata["action_model_losses"][-1] < svdd.fit_metadata["action_model_losses"][0]
 
 
+def test_atanh_actions_is_the_detector_on_atanh_of_the_actions(tmp_path: Path) -> None:
+    observations, gaussian_actions = gaussian_pairs(2000, seed=10)
+    actions = np.tanh(2 * gaussian_actions)
+    test_obs, test_actions = gaussian_pairs(300, seed=11)
+    test_actions = np.tanh(2 * test_actions)
+    squashed = DeepSVDD(**SMALL_SVDD, atanh_actions=True).fit((observations, actions), **FIT_KWARGS)
+    by_hand = DeepSVDD(**SMALL_SVDD).fit((observations, np.arctanh(actions)), **FIT_KWARGS)
+    expected = by_hand.score(test_obs, np.arctanh(test_actions))
+    assert th.allclose(squashed.score(test_obs, test_actions), expected, rtol=1e-4, atol=1e-5)
+    squashed.save(tmp_path / "squashed.pt")
+    loaded = load_detector(tmp_path / "squashed.pt", device="cpu")
+    assert loaded.get_params()["atanh_actions"] is True
+    assert th.equal(loaded.score(test_obs, test_actions), squashed.score(test_obs, test_actions))
+    at_the_bound = squashed.score(test_obs, np.sign(test_actions))
+    assert th.isfinite(at_the_bound).all() and (at_the_bound > squashed.score(test_obs, test_actions)).float().mean() > 0.9
+
+
+def test_atanh_actions_refuses_actions_outside_the_unit_box() -> None:
+    observations, actions = gaussian_pairs(100, seed=12)
+    actions = np.clip(actions, -1, 1)
+    actions[7, 2] = 1.5
+    with pytest.raises(ValueError, match=r"\[-1, 1\].*action column 2 reaches 1.5"):
+        DAGMM(**SMALL_DAGMM, atanh_actions=True).fit((observations, actions), **FIT_KWARGS)
+
+
 def test_action_features_are_checked() -> None:
     with pytest.raises(ValueError, match="action_features must be 'raw' or 'residual', got 'conditional'"):
         DeepSVDD(action_features="conditional")  # type: ignore[arg-type]

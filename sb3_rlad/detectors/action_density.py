@@ -29,6 +29,8 @@ class ActionDensity(BaseDetector):
     :param validation_fraction: Fraction of the data held out for early stopping
     :param patience: Epochs without a validation improvement before training stops
     :param weight_decay: L2 penalty on the weights
+    :param atanh_actions: Model ``atanh(a)`` of actions in [-1, 1] from tanh-squashed policies (see ``BaseDetector``);
+        the score is then ``-log p(atanh(a) | s)``, without the Jacobian of the tanh
     """
 
     default_calibration: ClassVar[Calibration] = "zscore"
@@ -45,8 +47,14 @@ class ActionDensity(BaseDetector):
         validation_fraction: float = 0.1,
         patience: int = 5,
         weight_decay: float = 0.0,
+        atanh_actions: bool = False,
     ) -> None:
-        super().__init__(validation_fraction=validation_fraction, patience=patience, weight_decay=weight_decay)
+        super().__init__(
+            validation_fraction=validation_fraction,
+            patience=patience,
+            weight_decay=weight_decay,
+            atanh_actions=atanh_actions,
+        )
         if n_components < 1:
             raise ValueError(f"n_components must be at least 1, got {n_components}")
         if not min_log_std < max_log_std:

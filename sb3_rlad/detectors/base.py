@@ -49,6 +49,8 @@ ACTION_MODEL_HIDDEN_SIZES = (256, 256)
 ACTION_MODEL_LOG_STD_BOUNDS = (-5.0, 2.0)
 ACTION_MODEL_BATCH_SIZE = 256
 ACTION_MODEL_LR = 1e-3
+# atanh_actions=True: actions are clipped to this bound before the atanh (atanh(1 - 1e-6) = 7.25)
+ATANH_BOUND = 1.0 - 1e-6
 
 
 class TrainingConfig(NamedTuple):
@@ -76,6 +78,10 @@ class BaseDetector(nn.Module, ABC):
         ``"residual"``: ``fit()`` first fits a Gaussian action model ``N(mu(s), diag sigma(s)^2)`` (an MLP
         with ``ACTION_MODEL_HIDDEN_SIZES``, maximum likelihood) and the detector sees ``(s, (a - mu(s)) / sigma(s))``
         instead, so an action that is typical on its own but not at its state lies far from the data
+    :param atanh_actions: Model ``atanh(a)`` instead of ``a``: for actions in [-1, 1] (an ``OfflineReplayBuffer``
+        rescales them so) from tanh-squashed policies such as SAC's, which are Gaussian before the tanh. It
+        stretches the region near the bounds where such behaviour concentrates; an action exactly at a bound,
+        which a tanh policy only reaches when its float32 tanh saturates, maps to atanh(1 - 1e-6) = 7.25
     """
 
     # Calibration and weight function that ``weighting()`` uses by default
@@ -93,6 +99,7 @@ class BaseDetector(nn.Module, ABC):
         patience: int = 5,
         weight_decay: float = 1e-6,
         action_features: ActionFeatures = "raw",
+        atanh_actions: bool = False,
     ) -> None:
         super().__init__()
         if not 0.0 <= validation_fraction < 1.0:
@@ -103,6 +110,7 @@ class BaseDetector(nn.Module, ABC):
         self.patience = patience
         self.weight_decay = weight_decay
         self.action_features = action_features
+        self.atanh_actions = atanh_actions
         self.action_model: nn.Module | None = None
         self.input_dim: int | None = None
         self.action_dim: int | None = None
@@ -183,6 +191,8 @@ class BaseDetector(nn.Module, ABC):
             raise ImportError("The progress bar needs tqdm and rich: pip install tqdm rich")
         device = get_device(device)
         inputs, self.action_dim = self._as_training_inputs(data, device)
+        if self.atanh_actions:
+            inputs = self._atanh_of_actions(inputs, check_range=True)
         batch_size = batch_size or self.default_batch_size
         lr = lr or self.default_lr
         start = time.perf_counter()
@@ -421,7 +431,19 @@ class BaseDetector(nn.Module, ABC):
                 f"The detector takes observation + action dimension {self.input_dim}, "
                 f"got {observations.shape[1]} + {actions.shape[1]} = {inputs.shape[1]}"
             )
-        return inputs
+        return self._atanh_of_actions(inputs) if self.atanh_actions else inputs
+
+    def _atanh_of_actions(self, inputs: th.Tensor, check_range: bool = False) -> th.Tensor:
+        """Concatenated rows with ``atanh`` of the actions clipped to +-``ATANH_BOUND``."""
+        observations, actions = self._split_pairs(inputs)
+        if check_range:
+            largest, column = actions.abs().max(dim=0).values.max(dim=0)
+            if largest > 1.0 + 1e-6:
+                raise ValueError(
+                    "atanh_actions=True needs actions in [-1, 1] (an OfflineReplayBuffer's rescaled actions), "
+                    f"but action column {int(column)} reaches {float(largest):.4g}"
+                )
+        return th.cat((observations, th.atanh(actions.clamp(-ATANH_BOUND, ATANH_BOUND))), dim=1)
 
     def _set_standardization(self, inputs: th.Tensor) -> None:
         self.input_dim = inputs.shape[1]

@@ -87,6 +87,7 @@ class DAGMM(BaseDetector):
     :param weight_decay: L2 penalty on the weights
     :param action_features: ``"raw"`` (the paper's (s, a) pairs) or ``"residual"`` (the actions replaced by their
         residuals under a Gaussian action model fitted first; see ``BaseDetector``)
+    :param atanh_actions: Model ``atanh(a)`` of actions in [-1, 1] from tanh-squashed policies (see ``BaseDetector``)
     """
 
     default_calibration: ClassVar[Calibration] = "zscore"
@@ -107,12 +108,14 @@ class DAGMM(BaseDetector):
         patience: int = 5,
         weight_decay: float = 0.0,
         action_features: ActionFeatures = "raw",
+        atanh_actions: bool = False,
     ) -> None:
         super().__init__(
             validation_fraction=validation_fraction,
             patience=patience,
             weight_decay=weight_decay,
             action_features=action_features,
+            atanh_actions=atanh_actions,
         )
         self.hidden_sizes = tuple(hidden_sizes)
         self.latent_dim = latent_dim

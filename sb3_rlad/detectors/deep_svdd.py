@@ -47,6 +47,7 @@ class DeepSVDD(BaseDetector):
     :param weight_decay: L2 penalty on the weights
     :param action_features: ``"raw"`` (the paper's (s, a) pairs) or ``"residual"`` (the actions replaced by their
         residuals under a Gaussian action model fitted first; see ``BaseDetector``)
+    :param atanh_actions: Model ``atanh(a)`` of actions in [-1, 1] from tanh-squashed policies (see ``BaseDetector``)
     """
 
     default_calibration: ClassVar[Calibration] = "ratio"
@@ -66,12 +67,14 @@ class DeepSVDD(BaseDetector):
         patience: int = 5,
         weight_decay: float = 1e-6,
         action_features: ActionFeatures = "raw",
+        atanh_actions: bool = False,
     ) -> None:
         super().__init__(
             validation_fraction=validation_fraction,
             patience=patience,
             weight_decay=weight_decay,
             action_features=action_features,
+            atanh_actions=atanh_actions,
         )
         if objective not in ("one-class", "soft-boundary"):
             raise ValueError(f"objective must be 'one-class' or 'soft-boundary', got {objective!r}")
