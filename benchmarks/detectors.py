@@ -5,7 +5,9 @@ registered name with input options after a colon: ``deep_svdd``, ``deep_svdd:res
 ``deep_svdd:atanh`` (``atanh_actions=True``), ``deep_svdd:residual,atanh`` (both).
 
 A second table puts the detectors next to the best score there is, on the expert datasets, whose behaviour
-policy is known (the online SAC agents in ``--policies``): ``-log pi(a|s)`` under that policy.
+policy is known (the online SAC agents in ``--policies``): ``-log pi(a|s)`` under that policy. Both tables repeat
+(b) with every action clipped to +-0.99 before scoring: (b)'s clipped noise puts many action coordinates exactly
+at a bound, where no dataset action is, and that column shows what is left once a scorer cannot see it.
 
     MINARI_DATASETS_PATH=../shared/datasets python benchmarks/detectors.py [--envs hopper halfcheetah] [--skip-1m]
 
@@ -37,6 +39,8 @@ DEFAULT_DETECTORS = [
     "action_density:atanh",
 ]
 LABELS = {"deep_svdd": "Deep SVDD", "dagmm": "DAGMM", "action_density": "ActionDensity"}
+# (b) once more with every action clipped to this bound before scoring
+CLIP_CHECK_BOUND = 0.99
 OPTIONS: dict[str, dict[str, Any]] = {"residual": {"action_features": "residual"}, "atanh": {"atanh_actions": True}}
 
 
@@ -53,6 +57,18 @@ class BehaviourPolicy:
     def score(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
         mean, log_std, _ = self.actor.get_action_dist_params(observations)
         return -self.distribution.proba_distribution(mean, log_std).log_prob(actions)
+
+
+class ClippedActions:
+    """A scorer that clips every action to +-``bound`` first: hides which actions sit exactly at a bound, as
+    (b)'s clipped noise puts many coordinates where no dataset action is."""
+
+    def __init__(self, scorer: Scorer, bound: float) -> None:
+        self.scorer = scorer
+        self.bound = bound
+
+    def score(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        return self.scorer.score(observations, actions.clamp(-self.bound, self.bound))
 
 
 def make_spec(spec: str) -> BaseDetector:
@@ -120,12 +136,9 @@ def benchmark_env(env: str, detectors: list[str], fit_threads: int) -> list[dict
     rows = []
     for spec in detectors:
         detector, fit_seconds = fit_spec(spec, medium, n_fit, fit_threads)
-        aurocs = detection_auroc(
-            detector,
-            medium.observations[n_fit:],
-            medium.actions[n_fit:],
-            other=(expert.observations, expert.actions),
-        )
+        held_out = (medium.observations[n_fit:], medium.actions[n_fit:])
+        aurocs = detection_auroc(detector, *held_out, other=(expert.observations, expert.actions))
+        clipped_noisy_auroc = detection_auroc(ClippedActions(detector, CLIP_CHECK_BOUND), *held_out)["noisy"]
         seconds = score_seconds(detector, medium)
         rows.append(
             {
@@ -139,6 +152,7 @@ def benchmark_env(env: str, detectors: list[str], fit_threads: int) -> list[dict
                 "AUROC (a) random": f"{aurocs['random']:.3f}",
                 "(b) noisy 0.3": f"{aurocs['noisy']:.3f}",
                 "(c) expert": f"{aurocs['other']:.3f}",
+                f"(b) clipped to +-{CLIP_CHECK_BOUND}": f"{clipped_noisy_auroc:.3f}",
             }
         )
         print(rows[-1], flush=True)
@@ -156,12 +170,14 @@ def expert_rows(env: str, detectors: list[str], policies: Path, fit_threads: int
     rows = []
     for name, scorer in scorers.items():
         aurocs = detection_auroc(scorer, *held_out)
+        clipped_noisy_auroc = detection_auroc(ClippedActions(scorer, CLIP_CHECK_BOUND), *held_out)["noisy"]
         rows.append(
             {
                 "dataset": f"{env}/expert",
                 "scorer": name,
                 "AUROC (a) random": f"{aurocs['random']:.3f}",
                 "(b) noisy 0.3": f"{aurocs['noisy']:.3f}",
+                f"(b) clipped to +-{CLIP_CHECK_BOUND}": f"{clipped_noisy_auroc:.3f}",
             }
         )
         print(rows[-1], flush=True)
@@ -196,6 +212,7 @@ def main() -> None:
     parser.add_argument("--policies", type=Path, default=Path("../shared/policies"), help="the datasets' SB3 SAC agents")
     parser.add_argument("--skip-expert", action="store_true", help="skip the expert datasets' table")
     parser.add_argument("--skip-1m", action="store_true", help="skip the 1M x 23 Deep SVDD fit timing")
+    parser.add_argument("-o", "--output", type=Path, default=RESULTS, help=f"results file (default {RESULTS})")
     args = parser.parse_args()
     rows = [row for env in args.envs for row in benchmark_env(env, args.detectors, args.fit_threads)]
     result: dict = {"rows": rows, "fit_threads": args.fit_threads, "score_threads": 1, "cpu_count": os.cpu_count()}
@@ -210,10 +227,10 @@ def main() -> None:
         seconds = million_pair_fit_seconds(args.fit_threads)
         result["deep_svdd_1m_x_23_fit_s"] = round(seconds, 1)
         print(f"Deep SVDD fit on 1,000,000 x 23 pairs ({args.fit_threads} threads): {seconds:.1f} s")
-    RESULTS.parent.mkdir(exist_ok=True)
-    tmp_path = RESULTS.with_suffix(".json.tmp")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    tmp_path = args.output.with_suffix(".json.tmp")
     tmp_path.write_text(json.dumps(result, indent=2))
-    tmp_path.replace(RESULTS)
+    tmp_path.replace(args.output)
 
 
 if __name__ == "__main__":
