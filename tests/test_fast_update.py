@@ -125,6 +125,16 @@ def test_compiled_update_is_the_eager_update_saved_and_loaded(
     assert_all_close(trained(loaded, 3, seed=2), trained(eager, 3, seed=2))
 
 
+def test_compiled_update_scores_with_residual_atanh_detectors(pendulum: OfflineReplayBuffer) -> None:
+    """The action model and the atanh inside the compiled graph: the same update as the eager one."""
+    detector = DeepSVDD(**SMALL_SVDD, action_features="residual", atanh_actions=True)
+    detector.fit(pendulum, seed=0, device="cpu", **DETECTOR_FIT)
+    eager = make_rlad(pendulum, detector=detector)
+    compiled = make_rlad(pendulum, detector=detector, compile_update=True)
+    assert_all_close(trained(compiled, 3, seed=1), trained(eager, 3, seed=1))
+    assert logged_statistics(compiled)["weight_min"] < 0.9
+
+
 def test_compiled_update_refuses_gsde(pendulum: OfflineReplayBuffer) -> None:
     with pytest.raises(ValueError, match=r"compile_update=True does not support gSDE \(use_sde=True\)"):
         make_rlad(pendulum, weight_fn="none", use_sde=True, compile_update=True)
