@@ -17,7 +17,7 @@ from stable_baselines3.common.utils import get_device
 from torch import nn
 
 from sb3_rlad.common.weights import Calibration, ScoreWeighting, WeightFunction
-from sb3_rlad.detectors.networks import action_mixture, mixture_density_network
+from sb3_rlad.detectors.networks import ActionMixture, action_mixture, mixture_density_network
 
 if TYPE_CHECKING:
     from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
@@ -465,14 +465,20 @@ class BaseDetector(nn.Module, ABC):
             )
         self._build(input_dim)
 
+    def _action_distribution(self, observations: th.Tensor) -> ActionMixture:
+        """The action model's Gaussian (one component) at standardized observations."""
+        assert self.action_model is not None
+        return action_mixture(self.action_model, observations, 1, *ACTION_MODEL_LOG_STD_BOUNDS)
+
     def _action_model_loss(self, standardized: th.Tensor) -> th.Tensor:
         observations, actions = self._split_pairs(standardized)
-        assert self.action_model is not None
-        return -action_mixture(self.action_model, observations, 1, *ACTION_MODEL_LOG_STD_BOUNDS).log_likelihood(actions).mean()
+        return -self._action_distribution(observations).log_likelihood(actions).mean()
 
     def _fit_action_model(self, train: th.Tensor, validation: th.Tensor, config: TrainingConfig) -> dict[str, Any]:
-        """``action_features="residual"``: fit the action model, then replace the actions of ``train`` and
-        ``validation`` (in place) by their residuals."""
+        """
+        ``action_features="residual"``: fit the action model, then replace the actions of ``train`` and
+        ``validation`` (in place) by their residuals.
+        """
         if self.action_model is None:
             return {}
         losses = self._run_phase(
@@ -493,9 +499,8 @@ class BaseDetector(nn.Module, ABC):
     def _action_residuals(self, standardized: th.Tensor) -> th.Tensor:
         """``(a - mu(s)) / sigma(s)`` of standardized (s, a) rows under the action model."""
         observations, actions = self._split_pairs(standardized)
-        assert self.action_model is not None
-        mixture = action_mixture(self.action_model, observations, 1, *ACTION_MODEL_LOG_STD_BOUNDS)
-        return (actions - mixture.means[:, 0]) * th.exp(-mixture.log_stds[:, 0])
+        distribution = self._action_distribution(observations)
+        return (actions - distribution.means[:, 0]) * th.exp(-distribution.log_stds[:, 0])
 
     def _split_pairs(self, inputs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """(observations, actions) columns of concatenated rows."""
@@ -504,8 +509,10 @@ class BaseDetector(nn.Module, ABC):
         return inputs[:, :n_obs], inputs[:, n_obs:]
 
     def _score_inputs(self, inputs: th.Tensor) -> th.Tensor:
-        """Scores of raw concatenated inputs; with residual action features the actions become
-        ``mean_a + std_a * residual``, which the subclass's own standardization maps to the residual."""
+        """
+        Scores of raw concatenated inputs; with residual action features the actions become
+        ``mean_a + std_a * residual``, which the subclass's own standardization maps to the residual.
+        """
         if self.action_model is None:
             return self._score(inputs)
         observations = self._split_pairs(inputs)[0]
