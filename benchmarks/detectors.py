@@ -87,6 +87,18 @@ def label(spec: str) -> str:
     return LABELS.get(name, name) + (f" ({options.replace(',', ' + ')})" if options else "")
 
 
+def auroc_columns(
+    scorer: Scorer, held_out: tuple[th.Tensor, th.Tensor], other: tuple[th.Tensor, th.Tensor] | None = None
+) -> dict[str, str]:
+    """The AUROC columns of a row: (a), (b), (c) when ``other`` is given, and (b) with the actions clipped."""
+    aurocs = detection_auroc(scorer, *held_out, other=other)
+    clipped_noisy_auroc = detection_auroc(ClippedActions(scorer, CLIP_CHECK_BOUND), *held_out)["noisy"]
+    columns = {"AUROC (a) random": f"{aurocs['random']:.3f}", "(b) noisy 0.3": f"{aurocs['noisy']:.3f}"}
+    if other is not None:
+        columns["(c) expert"] = f"{aurocs['other']:.3f}"
+    return columns | {f"(b) clipped to +-{CLIP_CHECK_BOUND}": f"{clipped_noisy_auroc:.3f}"}
+
+
 def fit_spec(spec: str, buffer: OfflineReplayBuffer, n_fit: int, fit_threads: int) -> tuple[BaseDetector, float]:
     """Fit on the first ``n_fit`` pairs with ``fit_threads`` threads; return the detector and the fit seconds."""
     th.set_num_threads(fit_threads)
@@ -133,12 +145,11 @@ def benchmark_env(env: str, detectors: list[str], fit_threads: int) -> list[dict
     n_fit = medium.size() - medium.size() // 10
     th.set_num_threads(1)
     sac_seconds = sac_step_seconds(medium)
+    held_out = (medium.observations[n_fit:], medium.actions[n_fit:])
     rows = []
     for spec in detectors:
         detector, fit_seconds = fit_spec(spec, medium, n_fit, fit_threads)
-        held_out = (medium.observations[n_fit:], medium.actions[n_fit:])
-        aurocs = detection_auroc(detector, *held_out, other=(expert.observations, expert.actions))
-        clipped_noisy_auroc = detection_auroc(ClippedActions(detector, CLIP_CHECK_BOUND), *held_out)["noisy"]
+        columns = auroc_columns(detector, held_out, other=(expert.observations, expert.actions))
         seconds = score_seconds(detector, medium)
         rows.append(
             {
@@ -149,10 +160,7 @@ def benchmark_env(env: str, detectors: list[str], fit_threads: int) -> list[dict
                 "score ms/256": f"{1e3 * seconds:.3f}",
                 "SAC step ms": f"{1e3 * sac_seconds:.1f}",
                 "score/step": f"{100 * seconds / sac_seconds:.1f}%",
-                "AUROC (a) random": f"{aurocs['random']:.3f}",
-                "(b) noisy 0.3": f"{aurocs['noisy']:.3f}",
-                "(c) expert": f"{aurocs['other']:.3f}",
-                f"(b) clipped to +-{CLIP_CHECK_BOUND}": f"{clipped_noisy_auroc:.3f}",
+                **columns,
             }
         )
         print(rows[-1], flush=True)
@@ -169,17 +177,7 @@ def expert_rows(env: str, detectors: list[str], policies: Path, fit_threads: int
     scorers.update({label(spec): fit_spec(spec, expert, n_fit, fit_threads)[0] for spec in detectors})
     rows = []
     for name, scorer in scorers.items():
-        aurocs = detection_auroc(scorer, *held_out)
-        clipped_noisy_auroc = detection_auroc(ClippedActions(scorer, CLIP_CHECK_BOUND), *held_out)["noisy"]
-        rows.append(
-            {
-                "dataset": f"{env}/expert",
-                "scorer": name,
-                "AUROC (a) random": f"{aurocs['random']:.3f}",
-                "(b) noisy 0.3": f"{aurocs['noisy']:.3f}",
-                f"(b) clipped to +-{CLIP_CHECK_BOUND}": f"{clipped_noisy_auroc:.3f}",
-            }
-        )
+        rows.append({"dataset": f"{env}/expert", "scorer": name, **auroc_columns(scorer, held_out)})
         print(rows[-1], flush=True)
     return rows
 
@@ -207,7 +205,7 @@ def million_pair_fit_seconds(fit_threads: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=["hopper", "halfcheetah"])
-    parser.add_argument("--detectors", nargs="+", default=DEFAULT_DETECTORS, help="name or name:action_features")
+    parser.add_argument("--detectors", nargs="+", default=DEFAULT_DETECTORS, help="name[:residual,atanh]")
     parser.add_argument("--fit-threads", type=int, default=2)
     parser.add_argument("--policies", type=Path, default=Path("../shared/policies"), help="the datasets' SB3 SAC agents")
     parser.add_argument("--skip-expert", action="store_true", help="skip the expert datasets' table")
