@@ -62,8 +62,13 @@ class Bandit(gym.Env):
         return self._obs, reward, True, False, {}
 
 
-def bandit_dataset(noise: float, n: int = 4000, seed: int = 0, good_fraction: float = 0.0) -> OfflineReplayBuffer:
-    """Bandit data: actions s @ BEHAVIOUR + noise, or s @ BEST + noise for a ``good_fraction`` of them."""
+def bandit_dataset(
+    noise: float, n: int = 4000, seed: int = 0, good_fraction: float = 0.0, terminal: bool = True
+) -> OfflineReplayBuffer:
+    """
+    Bandit data: actions s @ BEHAVIOUR + noise, or s @ BEST + noise for a ``good_fraction`` of them; with
+    ``terminal=False`` no transition terminates (the targets bootstrap from s' = s).
+    """
     rng = np.random.default_rng(seed)
     obs = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
     centres = obs @ BEHAVIOUR
@@ -72,7 +77,7 @@ def bandit_dataset(noise: float, n: int = 4000, seed: int = 0, good_fraction: fl
     actions = np.clip(centres + noise * rng.normal(size=(n, 1)), -1, 1).astype(np.float32)
     return OfflineReplayBuffer.from_arrays(
         observations=obs, actions=actions, rewards=-((actions - obs @ BEST) ** 2).sum(axis=1),
-        next_observations=obs, terminations=np.ones(n, bool), truncations=np.zeros(n, bool),
+        next_observations=obs, terminations=np.full(n, terminal), truncations=np.zeros(n, bool),
         observation_space=OBS_SPACE, action_space=ACTION_SPACE, device="cpu",
     )  # fmt: skip
 

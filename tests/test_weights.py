@@ -103,14 +103,13 @@ def test_registry_names() -> None:
 
 def test_weight_statistics() -> None:
     weights = th.linspace(0.0, 1.0, 11)
-    stats = weight_statistics(weights, th.arange(11.0))
+    stats = weight_statistics(weights)
     assert {key: round(value.item(), 4) for key, value in stats.items()} == {
         "weight_mean": 0.5,
         "weight_min": 0.0,
         "weight_p10": 0.1,
         "weight_p90": 0.9,
         "weight_frac_below_half": round(5 / 11, 4),
-        "score_mean": 5.0,
     }
     assert all(value.ndim == 0 for value in stats.values())
 
@@ -118,6 +117,6 @@ def test_weight_statistics() -> None:
 @pytest.mark.parametrize("n", [1, 2, 7, 256])
 def test_weight_percentiles_interpolate_like_torch_quantile(n: int) -> None:
     weights = th.rand(n, generator=th.Generator().manual_seed(n))
-    stats = weight_statistics(weights, weights)
+    stats = weight_statistics(weights)
     expected = th.quantile(weights, th.tensor([0.1, 0.9]))
     th.testing.assert_close(th.stack([stats["weight_p10"], stats["weight_p90"]]), expected)

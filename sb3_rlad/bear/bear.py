@@ -11,7 +11,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 from sb3_rlad.bear.policies import BEARPolicy, BehaviourVAE, MlpPolicy
 from sb3_rlad.common.distributions import actor_log_prob, sample_squashed_gaussian
 from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, no_weighting, weighted_ensemble_mse, weighted_mean
+from sb3_rlad.common.rlad import RLADAlgorithm, frozen, no_weighting, weighted_ensemble_mse
 
 MMDKernel = Literal["laplacian", "gaussian"]
 SelfRLADBEAR = TypeVar("SelfRLADBEAR", bound="RLADBEAR")
@@ -209,7 +209,10 @@ class RLADBEAR(RLADAlgorithm, SAC):
 
         with th.no_grad():
             target_q_values, next_actions = self._target(data)
-            weights = self.bootstrap_weights(data.next_observations, next_actions)
+            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            if target_penalty is not None:
+                # The penalty of the value at a'*, inside the discount: y = r + gamma (1 - d) (v(s', a'*) - penalty)
+                target_q_values = target_q_values - (1 - data.dones) * self.gamma * target_penalty
         current_q_values = self.critic(data.observations, data.actions)
         critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, weights)
         self.critic.optimizer.zero_grad()
@@ -256,8 +259,8 @@ class RLADBEAR(RLADAlgorithm, SAC):
                 actions_pi, log_prob = sample_squashed_gaussian(mean, log_std)
                 ent_coef, losses = update_ent_coef(self, log_prob.reshape(-1, 1))
                 min_qf_pi = th.cat(self.critic(observations, actions_pi), dim=1).min(dim=1, keepdim=True).values
-                actor_weights = self.actor_weights(weights, observations, actions_pi)
-                actor_loss = actor_loss + weighted_mean(ent_coef * log_prob.reshape(-1, 1) - min_qf_pi, actor_weights)
+                objective = ent_coef * log_prob.reshape(-1, 1) - min_qf_pi
+                actor_loss = actor_loss + self.actor_objective(objective, min_qf_pi, observations, actions_pi, weights)
                 losses["ent_coef"] = ent_coef.mean()
             self.actor.optimizer.zero_grad()
             actor_loss.backward()

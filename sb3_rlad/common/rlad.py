@@ -1,5 +1,6 @@
 """The RLAD weighting, shared by every RLAD algorithm: detector, score -> weight map, logs, divergence guard."""
 
+import math
 import os
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
@@ -15,9 +16,13 @@ from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.common.weights import WeightFunction, weight_statistics
 from sb3_rlad.detectors import BaseDetector, load_detector, make_detector
+from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
 
 ActorWeighting = Literal["next", "current", "none"]
 SelfRLADAlgorithm = TypeVar("SelfRLADAlgorithm", bound="RLADAlgorithm")
+
+# Lower bound on the batch mean |Q| that divides the actor objective under an actor penalty
+MIN_Q_SCALE = 1e-3
 
 
 class DivergenceError(RuntimeError):
@@ -96,11 +101,28 @@ def no_weighting(algorithm: str, kwargs: dict[str, Any]) -> None:
 
 class RLADAlgorithm(OfflineAlgorithm):
     """
-    Mixin of the RLAD algorithms: an offline algorithm whose per-sample critic and actor losses are
-    multiplied by weights ``w = f(score(s', a'))`` of an anomaly detector (DESIGN.md sections 1 and 2).
+    Mixin of the RLAD algorithms: an offline algorithm that keeps its learner near the data with the score
+    ``u(s, a)`` of an anomaly detector, in three ways that combine:
+
+    - **loss weights** (the RLAD paper): the per-sample critic and actor losses are multiplied by
+      ``w = f(u(s', a'))``, a' the action the target bootstraps from (``weight_fn``, ``w_max``, ``calibration``,
+      ``actor_weighting``);
+    - an **actor penalty** ``lambda mean_b z(s_b, a~_b)``, a~ ~ pi(s_b), differentiated through the detector
+      into the action; the host's own actor objective is then divided by its batch mean |Q| (as SPOT does), so
+      that lambda does not depend on the reward scale (``actor_penalty``);
+    - a **target penalty**: the bootstrap value at (s', a') loses ``beta min(max(z(s', a'), 0), c)``, i.e.
+      ``y = r + gamma (1 - d) (Q'(s', a') [- alpha log pi(a'|s')] - beta clip(z(s', a'), 0, c))``
+      (anti-exploration, as SAC-RND; ``target_penalty``, ``target_penalty_clip``).
+
+    ``z = (u - median) / spread`` is the score standardized by the detector's training scores: 0 at the
+    training median, about 1 per robust standard deviation above it. The target penalty is clipped below at 0 so
+    that typical pairs are not rewarded (it only pushes values down where the data has no support), and above at
+    ``c`` so that one wildly anomalous a' cannot dominate a target; the actor penalty is not clipped, so its
+    gradient keeps pulling far-off actions back. With ``actor_penalty = target_penalty = 0`` (the default) the
+    update is the paper's, bit for bit.
 
     Put it first in the bases (``class RLADSAC(RLADAlgorithm, SAC)``); the host's ``train()`` is
-    rewritten to call :meth:`bootstrap_weights` and :meth:`actor_weights`, and to log with
+    rewritten to call :meth:`bootstrap_terms` and :meth:`actor_objective`, and to log with
     :meth:`record_update`. A detector given by name is fitted on the dataset before the first update.
     ``save()`` writes the detector next to the zip (``model.detector.pt``), never into it.
 
@@ -115,6 +137,10 @@ class RLADAlgorithm(OfflineAlgorithm):
     :param calibration: ``"auto"`` (the detector's own), ``"ratio"``, ``"zscore"`` or ``"none"``
     :param actor_weighting: Weights of the actor loss: ``"next"`` (the critic's weights w(s', a')),
         ``"current"`` (w(s, a~) with a~ ~ pi(s)) or ``"none"``
+    :param actor_penalty: lambda >= 0 of the actor penalty (0: none); needs a detector whose score is
+        differentiable (``detector.differentiable``)
+    :param target_penalty: beta >= 0 of the target penalty (0: none)
+    :param target_penalty_clip: Upper bound c > 0 of the standardized score in the target penalty
     :param max_abs_q: Training stops with a :class:`DivergenceError` when a Q-value exceeds this in magnitude
     :param divergence_check_interval: Gradient steps between two divergence checks (each is one host sync);
         the error names the first bad step, and ``save()`` always checks first
@@ -128,6 +154,8 @@ class RLADAlgorithm(OfflineAlgorithm):
     critic_target: Any
     batch_norm_stats: list[th.Tensor]
     batch_norm_stats_target: list[th.Tensor]
+    # The detector's statistics of the current update, logged by record_update()
+    _rlad_statistics: dict[str, th.Tensor]
 
     def __init__(
         self,
@@ -141,6 +169,9 @@ class RLADAlgorithm(OfflineAlgorithm):
         w_max: float | None = 1.0,
         calibration: str = "auto",
         actor_weighting: ActorWeighting = "next",
+        actor_penalty: float = 0.0,
+        target_penalty: float = 0.0,
+        target_penalty_clip: float = 10.0,
         max_abs_q: float = 1e6,
         divergence_check_interval: int = 100,
         fused_optimizers: bool = True,
@@ -148,6 +179,10 @@ class RLADAlgorithm(OfflineAlgorithm):
     ):
         if actor_weighting not in ("next", "current", "none"):
             raise ValueError(f"actor_weighting must be 'next', 'current' or 'none', got {actor_weighting!r}")
+        _check_penalties(actor_penalty, target_penalty, target_penalty_clip)
+        self.actor_penalty = float(actor_penalty)
+        self.target_penalty = float(target_penalty)
+        self.target_penalty_clip = float(target_penalty_clip)
         self.weight_fn = weight_fn
         self.w_max = w_max
         self.calibration = calibration
@@ -159,14 +194,29 @@ class RLADAlgorithm(OfflineAlgorithm):
         self.detector_kwargs = detector_kwargs or {}
         self.detector_fit_kwargs = detector_fit_kwargs or {}
         self.detector: BaseDetector | None = None
-        self._weight_statistics: dict[str, th.Tensor] = {}
         self._pending_detector = None if self.detector_name else detector
+        if self.detector_name in DETECTOR_REGISTRY:
+            self._check_differentiable(DETECTOR_REGISTRY[self.detector_name])
         super().__init__(policy, env, **kwargs)
 
     @property
-    def uses_detector(self) -> bool:
+    def weights_losses(self) -> bool:
         """:return: Whether the losses are weighted (``weight_fn`` is not ``"none"``)"""
         return self.weight_fn != "none"
+
+    @property
+    def uses_detector(self) -> bool:
+        """:return: Whether the update uses the detector: loss weights or a penalty"""
+        return self.weights_losses or self.actor_penalty > 0 or self.target_penalty > 0
+
+    def _check_differentiable(self, detector_class: type[BaseDetector]) -> None:
+        """Refuse an actor penalty with a detector whose score has no gradient."""
+        if self.actor_penalty > 0 and not detector_class.differentiable:
+            raise ValueError(
+                f"actor_penalty={self.actor_penalty:g} differentiates the detector's score, but {detector_class.__name__} "
+                "has no differentiable score: use a detector with differentiable = True (deep_svdd, dagmm, "
+                "action_density, vae, rnd) or set actor_penalty=0 (the target penalty and the weights need no gradient)"
+            )
 
     def _setup_model(self) -> None:
         super()._setup_model()
@@ -188,7 +238,8 @@ class RLADAlgorithm(OfflineAlgorithm):
         """
         if not isinstance(detector, BaseDetector):
             detector = load_detector(detector, device=self.device)
-        detector = detector.to(self.device)
+        self._check_differentiable(type(detector))
+        detector = detector.to(self.device).requires_grad_(False)
         obs_dim = int(self.observation_space.shape[0])  # type: ignore[index]
         action_dim = int(self.action_space.shape[0])  # type: ignore[index]
         detector.check_input_dim(obs_dim + action_dim, f"the model's spaces (obs {obs_dim} + actions {action_dim})")
@@ -198,6 +249,11 @@ class RLADAlgorithm(OfflineAlgorithm):
             calibration=self.calibration,
             w_max=self.w_max,
         )
+        spread = detector.calibration_stats["spread"]
+        if not spread > 0:
+            raise ValueError(f"The detector's training scores have spread {spread}: its scores cannot be standardized")
+        self._score_median = detector.calibration_stats["median"]
+        self._score_scale = 1.0 / spread
 
     def fit_detector(self) -> BaseDetector:
         """
@@ -260,7 +316,42 @@ class RLADAlgorithm(OfflineAlgorithm):
         for updater in self._target_updaters:
             updater.update(self.tau)
 
-    # Weights used by train()
+    # Weights and penalties used by train()
+
+    def standardized_scores(self, scores: th.Tensor) -> th.Tensor:
+        """
+        :param scores: The detector's scores u, shape (batch,)
+        :return: ``z = (u - median) / spread`` with the detector's training-score statistics, same shape
+        """
+        return (scores - self._score_median) * self._score_scale
+
+    def bootstrap_terms(
+        self, next_observations: th.Tensor, next_actions: th.Tensor
+    ) -> tuple[th.Tensor | None, th.Tensor | None]:
+        """
+        Score the pairs the target bootstraps from once, for the loss weights and the target penalty.
+
+        :param next_observations: s' of the batch
+        :param next_actions: a', the actions the target bootstraps from
+        :return: Detached weights w(s', a') and target penalties ``beta clip(z(s', a'), 0, c)``, each of shape
+            (batch, 1), or None for a term that is off
+        """
+        if not (self.weights_losses or self.target_penalty > 0):
+            return None, None
+        assert self.detector is not None, "train() needs a fitted detector: call learn() or fit_detector() first"
+        scores = self.detector.score(next_observations, next_actions)
+        weights = penalty = None
+        statistics = {"score_mean": scores.mean()}
+        if self.weights_losses:
+            weights = self._weighting(scores)
+            statistics.update(weight_statistics(weights))
+            weights = weights.unsqueeze(1)
+        if self.target_penalty > 0:
+            penalty = self.target_penalty * self.standardized_scores(scores).clamp(0.0, self.target_penalty_clip)
+            statistics["penalty_target"] = penalty.mean()
+            penalty = penalty.unsqueeze(1)
+        self._rlad_statistics = statistics
+        return weights, penalty
 
     def bootstrap_weights(self, next_observations: th.Tensor, next_actions: th.Tensor) -> th.Tensor | None:
         """
@@ -268,13 +359,7 @@ class RLADAlgorithm(OfflineAlgorithm):
         :param next_actions: a' ~ pi(s'), the actions the target bootstraps from
         :return: Detached weights w(s', a') of shape (batch, 1), or None without weighting
         """
-        if not self.uses_detector:
-            return None
-        assert self.detector is not None, "train() needs a fitted detector: call learn() or fit_detector() first"
-        scores = self.detector.score(next_observations, next_actions)
-        weights = self._weighting(scores)
-        self._weight_statistics = weight_statistics(weights, scores)
-        return weights.unsqueeze(1)
+        return self.bootstrap_terms(next_observations, next_actions)[0]
 
     def actor_weights(
         self, bootstrap_weights: th.Tensor | None, observations: th.Tensor, actions_pi: th.Tensor
@@ -285,11 +370,40 @@ class RLADAlgorithm(OfflineAlgorithm):
         :param actions_pi: a~ ~ pi(s), the actions the actor loss evaluates
         :return: Detached actor-loss weights of shape (batch, 1) per ``actor_weighting``, or None
         """
-        if not self.uses_detector or self.actor_weighting == "none":
+        if not self.weights_losses or self.actor_weighting == "none":
             return None
         if self.actor_weighting == "next":
             return bootstrap_weights
         return self.sample_weights(observations, actions_pi.detach()).unsqueeze(1)
+
+    def actor_objective(
+        self,
+        objective: th.Tensor,
+        q_values: th.Tensor,
+        observations: th.Tensor,
+        actions_pi: th.Tensor,
+        bootstrap_weights: th.Tensor | None,
+    ) -> th.Tensor:
+        """
+        The actor loss from the host's per-sample objective: ``mean_b[w_b objective_b]``, and with an actor penalty
+        ``mean_b[w_b objective_b] / mean_b |Q_b| + lambda mean_b z(s_b, a~_b)``.
+
+        :param objective: The host's per-sample actor loss (e.g. SAC's ``alpha log pi(a~|s) - min_j Q_j(s, a~)``),
+            shape (batch, 1)
+        :param q_values: The Q-values in it, shape (batch, 1): their detached batch mean |Q| scales the objective
+        :param observations: s of the batch
+        :param actions_pi: a~ ~ pi(s), reparametrized: the penalty's gradient flows into them
+        :param bootstrap_weights: The critic's weights w(s', a') of this batch, or None
+        :return: The actor loss
+        """
+        loss = weighted_mean(objective, self.actor_weights(bootstrap_weights, observations, actions_pi))
+        if self.actor_penalty == 0:
+            return loss
+        assert self.detector is not None, "train() needs a fitted detector: call learn() or fit_detector() first"
+        q_scale = q_values.detach().abs().mean().clamp_min(MIN_Q_SCALE)
+        penalty = self.standardized_scores(self.detector.differentiable_score(observations, actions_pi)).mean()
+        self._rlad_statistics = {**self._rlad_statistics, "penalty_actor_z": penalty.detach(), "actor_q_scale": q_scale}
+        return loss / q_scale + self.actor_penalty * penalty
 
     def sample_weights(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """
@@ -308,7 +422,7 @@ class RLADAlgorithm(OfflineAlgorithm):
         self._statistic_counts: dict[str, int] = {}
         self._first_bad_update = th.full((), -1, dtype=th.long, device=self.device)
         self._bad_quantity = th.zeros((), dtype=th.long, device=self.device)
-        self._weight_statistics = {}
+        self._rlad_statistics = {}
         # Divergence code 1 + i names label i; the codes of an update's checks, by its loss names
         self._divergence_labels: list[str] = []
         self._divergence_codes: dict[tuple[str, ...], th.Tensor] = {}
@@ -324,7 +438,7 @@ class RLADAlgorithm(OfflineAlgorithm):
             (BC): no ``mean_q`` and no Q bound check
         """
         q_statistics = {} if q_values is None else {"mean_q": q_values.mean()}
-        statistics = {**losses, **q_statistics, **self._weight_statistics}
+        statistics = {**losses, **q_statistics, **self._rlad_statistics}
         detached = {name: value.detach() for name, value in statistics.items()}
         for name, value in detached.items():
             self._statistic_sums[name] = self._statistic_sums.get(name, 0.0) + value
@@ -366,7 +480,7 @@ class RLADAlgorithm(OfflineAlgorithm):
 
     def dump_logs(self) -> None:
         for name, total in self._statistic_sums.items():
-            prefix = "rlad" if name.startswith(("weight", "score")) else "train"
+            prefix = "rlad" if name.startswith(("weight", "score", "penalty")) else "train"
             self.logger.record(f"{prefix}/{name}", float(total) / self._statistic_counts[name])
         self._statistic_sums = {}
         self._statistic_counts = {}
@@ -385,7 +499,7 @@ class RLADAlgorithm(OfflineAlgorithm):
             "_statistic_counts",
             "_first_bad_update",
             "_bad_quantity",
-            "_weight_statistics",
+            "_rlad_statistics",
             "_divergence_labels",
             "_divergence_codes",
         ]
@@ -443,3 +557,12 @@ class RLADAlgorithm(OfflineAlgorithm):
 
 def _is_file(value: str) -> bool:
     return value.endswith(".pt") or os.path.isfile(value)
+
+
+def _check_penalties(actor_penalty: float, target_penalty: float, target_penalty_clip: float) -> None:
+    """Refuse penalty strengths that are negative or not finite, and a clip that is not positive."""
+    for name, value in (("actor_penalty", actor_penalty), ("target_penalty", target_penalty)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0 (0 turns the penalty off), got {value!r}")
+    if not (math.isfinite(target_penalty_clip) and target_penalty_clip > 0):
+        raise ValueError(f"target_penalty_clip must be a finite number > 0, got {target_penalty_clip!r}")

@@ -177,14 +177,12 @@ class ScoreWeighting:
         return weights
 
 
-def weight_statistics(weights: th.Tensor, scores: th.Tensor) -> dict[str, th.Tensor]:
+def weight_statistics(weights: th.Tensor) -> dict[str, th.Tensor]:
     """
-    Per-update logging statistics (DESIGN.md section 2), as 0-d tensors so that no host sync happens
-    until the caller logs them.
+    Per-update logging statistics, as 0-d tensors so that no host sync happens until the caller logs them.
 
     :param weights: Weights of a batch
-    :param scores: Anomaly scores of the same batch
-    :return: weight mean / min / p10 / p90, fraction of weights below 0.5, score mean
+    :return: weight mean / min / p10 / p90, fraction of weights below 0.5
     """
     sorted_weights = weights.float().flatten().sort().values
     return {
@@ -193,7 +191,6 @@ def weight_statistics(weights: th.Tensor, scores: th.Tensor) -> dict[str, th.Ten
         "weight_p10": _sorted_quantile(sorted_weights, 0.1),
         "weight_p90": _sorted_quantile(sorted_weights, 0.9),
         "weight_frac_below_half": (weights < 0.5).float().mean(),
-        "score_mean": scores.mean(),
     }
 
 

@@ -173,11 +173,16 @@ class RLADCQL(RLADSAC):
     # The gradient step: RLADSAC's, with CQL's target, critic loss and warm start
 
     def _target_q_values(
-        self, data: ReplayBufferSamples, next_actions: th.Tensor, next_log_prob: th.Tensor, ent_coef: th.Tensor
+        self,
+        data: ReplayBufferSamples,
+        next_actions: th.Tensor,
+        next_log_prob: th.Tensor,
+        ent_coef: th.Tensor,
+        target_penalty: th.Tensor | None,
     ) -> th.Tensor:
         """The Bellman target, with the entropy term only if ``backup_entropy``."""
         backup_ent_coef = ent_coef if self.backup_entropy else th.zeros_like(ent_coef)
-        return super()._target_q_values(data, next_actions, next_log_prob, backup_ent_coef)
+        return super()._target_q_values(data, next_actions, next_log_prob, backup_ent_coef, target_penalty)
 
     def _critic_loss(
         self,

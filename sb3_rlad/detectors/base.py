@@ -89,6 +89,8 @@ class BaseDetector(nn.Module, ABC):
     default_weight_fn: ClassVar[str] = "inverse"
     default_batch_size: ClassVar[int] = 1024
     default_lr: ClassVar[float] = 1e-3
+    # Whether the score has a usable gradient with respect to the action (an actor penalty differentiates it)
+    differentiable: ClassVar[bool] = True
     # Without ``epochs``, train for about this many gradient steps per phase (at least 1, at most max epochs)
     default_gradient_steps: ClassVar[int] = 5_000
     max_default_epochs: ClassVar[int] = 100
@@ -229,6 +231,22 @@ class BaseDetector(nn.Module, ABC):
         :param actions: Shape (n, action_dim)
         :return: Float32 tensor of shape (n,) on the detector's device
         """
+        return self._score_inputs(self._concat_inputs(observations, actions))
+
+    def differentiable_score(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """
+        The scores of :meth:`score`, with gradients: an actor penalty differentiates them with respect to the
+        actions. Only for detectors that declare ``differentiable = True``.
+
+        :param observations: Float32 tensor of shape (n, obs_dim) on the detector's device
+        :param actions: Float32 tensor of shape (n, action_dim), usually a policy's reparametrized actions
+        :return: Float32 tensor of shape (n,) that keeps the autograd graph of ``observations`` and ``actions``
+        """
+        if not self.differentiable:
+            raise TypeError(
+                f"{type(self).__name__} has no differentiable score: an actor penalty needs a detector with "
+                "differentiable = True (deep_svdd, dagmm, action_density, vae, rnd)"
+            )
         return self._score_inputs(self._concat_inputs(observations, actions))
 
     def weighting(

@@ -57,6 +57,8 @@ class PyODDetector(BaseDetector):
     # PyOD scores have arbitrary offsets and signs: calibrate with a z-score and the sigmoid weight
     default_calibration: ClassVar[Calibration] = "zscore"
     default_weight_fn: ClassVar[str] = "sigmoid"
+    # Scores come from numpy: no gradient reaches the actions
+    differentiable: ClassVar[bool] = False
 
     def __init__(
         self,

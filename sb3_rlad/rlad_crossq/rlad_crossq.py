@@ -8,7 +8,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse, weighted_mean
+from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse
 from sb3_rlad.common.target_update import TargetUpdater
 
 SelfRLADCrossQ = TypeVar("SelfRLADCrossQ", bound="RLADCrossQ")
@@ -60,7 +60,7 @@ class RLADCrossQ(RLADAlgorithm, CrossQ):
         with th.no_grad():
             self.actor.set_bn_training_mode(False)
             next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations)
-            weights = self.bootstrap_weights(data.next_observations, next_actions)
+            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
 
         # One joint pass of (s, a) and (s', a'): the BatchRenorm statistics are those of the mixture.
         self.critic.set_bn_training_mode(True)
@@ -77,6 +77,8 @@ class RLADCrossQ(RLADAlgorithm, CrossQ):
         with th.no_grad():
             next_q_values, _ = th.min(next_q_values.detach(), dim=1, keepdim=True)
             next_q_values = next_q_values - ent_coef * next_log_prob
+            if target_penalty is not None:
+                next_q_values = next_q_values - target_penalty
             target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_q_values
 
         critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)
@@ -99,8 +101,7 @@ class RLADCrossQ(RLADAlgorithm, CrossQ):
         self.critic.set_bn_training_mode(False)
         with frozen(self.critic):
             min_qf_pi, _ = th.min(th.cat(self.critic(observations, actions_pi), dim=1), dim=1, keepdim=True)
-            actor_weights = self.actor_weights(weights, observations, actions_pi)
-            actor_loss = weighted_mean(ent_coef * log_prob - min_qf_pi, actor_weights)
+            actor_loss = self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, observations, actions_pi, weights)
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
         self.actor.optimizer.step()

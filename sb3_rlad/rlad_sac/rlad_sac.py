@@ -9,14 +9,15 @@ from stable_baselines3.sac.policies import CnnPolicy, MlpPolicy, MultiInputPolic
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
 from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, gradient_descent
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse, weighted_mean
+from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse
 
 SelfRLADSAC = TypeVar("SelfRLADSAC", bound="RLADSAC")
 
 
 class RLADSAC(RLADAlgorithm, SAC):
     """
-    Soft Actor-Critic trained offline with anomaly-detection weights (RLAD).
+    Soft Actor-Critic trained offline with an anomaly detector's score (RLAD): loss weights, an actor penalty
+    and a target penalty (see :class:`~sb3_rlad.common.rlad.RLADAlgorithm`).
 
     Paper: "Mitigating overestimation in offline reinforcement learning with anomaly detection" (RLAD);
     SAC: https://arxiv.org/abs/1801.01290. Every gradient step draws a' ~ pi(s') for the target,
@@ -38,6 +39,9 @@ class RLADSAC(RLADAlgorithm, SAC):
     :param w_max: Upper bound on the weights (None: unbounded)
     :param calibration: Score calibration: ``"auto"`` (the detector's), ``"ratio"``, ``"zscore"``, ``"none"``
     :param actor_weighting: Actor-loss weights: ``"next"`` (the critic's), ``"current"`` (w(s, a~)) or ``"none"``
+    :param actor_penalty: lambda >= 0 of the actor penalty ``lambda mean_b z(s_b, a~_b)`` (0: none)
+    :param target_penalty: beta >= 0 of the target penalty ``beta clip(z(s', a'), 0, c)`` (0: none)
+    :param target_penalty_clip: Upper bound c of the standardized score in the target penalty
     :param max_abs_q: Bound on |Q| beyond which training stops with a ``DivergenceError``
     :param divergence_check_interval: Gradient steps between two divergence checks
     :param compile_update: Run the entropy-coefficient, critic and actor updates as one ``torch.compile``'d graph
@@ -119,8 +123,8 @@ class RLADSAC(RLADAlgorithm, SAC):
 
         with th.no_grad():
             next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
-            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef)
-            weights = self.bootstrap_weights(data.next_observations, next_actions)
+            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef, target_penalty)
 
         current_q_values = self.critic(data.observations, data.actions)
         critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
@@ -146,8 +150,8 @@ class RLADSAC(RLADAlgorithm, SAC):
 
         with th.no_grad():
             next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations)
-            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef)
-            weights = self.bootstrap_weights(data.next_observations, next_actions)
+            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef, target_penalty)
 
         current_q_values = self.critic(data.observations, data.actions)
         critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
@@ -160,17 +164,25 @@ class RLADSAC(RLADAlgorithm, SAC):
         self._finish_update(losses, th.cat(current_q_values, dim=1))
 
     def _target_q_values(
-        self, data: ReplayBufferSamples, next_actions: th.Tensor, next_log_prob: th.Tensor, ent_coef: th.Tensor
+        self,
+        data: ReplayBufferSamples,
+        next_actions: th.Tensor,
+        next_log_prob: th.Tensor,
+        ent_coef: th.Tensor,
+        target_penalty: th.Tensor | None,
     ) -> th.Tensor:
         """
         :param data: The batch
         :param next_actions: a' ~ pi(s'), shape (batch, action_dim)
         :param next_log_prob: log pi(a'|s'), shape (batch, 1)
         :param ent_coef: The entropy coefficient of this update
-        :return: The soft Bellman target ``r + gamma (1 - d) (min_j Qtarget_j(s', a') - alpha log pi(a'|s'))``
+        :param target_penalty: ``beta clip(z(s', a'), 0, c)`` of shape (batch, 1), or None
+        :return: The soft Bellman target ``r + gamma (1 - d) (min_j Qtarget_j(s', a') - alpha log pi(a'|s') - penalty)``
         """
         next_q_values, _ = th.min(th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
         next_q_values = next_q_values - ent_coef * next_log_prob
+        if target_penalty is not None:
+            next_q_values = next_q_values - target_penalty
         return data.rewards + (1 - data.dones) * self.gamma * next_q_values
 
     def _critic_loss(
@@ -204,11 +216,11 @@ class RLADSAC(RLADAlgorithm, SAC):
         :param log_prob: log pi(a~|s), shape (batch, 1)
         :param ent_coef: The entropy coefficient of this update
         :param weights: The bootstrap weights w(s', a'), or None
-        :return: The actor loss ``mean_b[w_b (alpha log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b))]`` (critic frozen)
+        :return: The actor loss ``mean_b[w_b (alpha log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b))]`` (critic frozen), with
+            the actor penalty if any (:meth:`actor_objective`)
         """
         min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
-        actor_weights = self.actor_weights(weights, data.observations, actions_pi)
-        return weighted_mean(ent_coef * log_prob - min_qf_pi, actor_weights)
+        return self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
 
     def learn(
         self: SelfRLADSAC,

@@ -6,7 +6,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.td3.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse, weighted_mean
+from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse
 from sb3_rlad.common.target_update import TargetUpdater
 
 SelfRLADTD3 = TypeVar("SelfRLADTD3", bound="RLADTD3")
@@ -62,11 +62,13 @@ class RLADTD3(RLADAlgorithm, TD3):
             noise = data.actions.clone().data.normal_(0, self.target_policy_noise)
             noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
             next_actions = (self.actor_target(data.next_observations) + noise).clamp(-1, 1)
+            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
             next_q_values, _ = th.min(
                 th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True
             )
+            if target_penalty is not None:
+                next_q_values = next_q_values - target_penalty
             target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_q_values
-            weights = self.bootstrap_weights(data.next_observations, next_actions)
 
         current_q_values = self.critic(data.observations, data.actions)
         critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, weights)
@@ -81,12 +83,15 @@ class RLADTD3(RLADAlgorithm, TD3):
         self.record_update(losses, th.cat(current_q_values, dim=1))
 
     def _actor_step(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
-        """The delayed actor update on ``-mean_b[w_b Q_1(s_b, pi(s_b))]`` of the batch; return its loss."""
+        """
+        The delayed actor update on ``-mean_b[w_b Q_1(s_b, pi(s_b))]`` of the batch (with the actor penalty if
+        any: SPOT's ``-mean_b Q_1 / mean_b |Q_1| + lambda mean_b z``); return its loss.
+        """
         observations = data.observations
         actions_pi = self.actor(observations)
         with frozen(self.critic):
             q1_pi = self.critic.q1_forward(observations, actions_pi)
-            actor_loss = -weighted_mean(q1_pi, self.actor_weights(weights, observations, actions_pi))
+            actor_loss = self.actor_objective(-q1_pi, q1_pi, observations, actions_pi, weights)
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
         self.actor.optimizer.step()

@@ -80,10 +80,12 @@ class RLADTQC(RLADAlgorithm, TQC):
             n_target_quantiles = self.critic.quantiles_total - self.top_quantiles_to_drop_per_net * self.critic.n_critics
             next_quantiles, _ = th.sort(next_quantiles.reshape(next_quantiles.shape[0], -1))
             target_quantiles = next_quantiles[:, :n_target_quantiles] - ent_coef * next_log_prob
+            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            if target_penalty is not None:
+                target_quantiles = target_quantiles - target_penalty
             target_quantiles = data.rewards + (1 - data.dones) * self.gamma * target_quantiles
             # (batch, 1, n_target_quantiles): broadcasts against every critic's quantiles
             target_quantiles.unsqueeze_(dim=1)
-            weights = self.bootstrap_weights(data.next_observations, next_actions)
 
         current_quantiles = self.critic(data.observations, data.actions)
         critic_loss = weighted_mean(quantile_huber_losses(current_quantiles, target_quantiles), weights)
@@ -93,8 +95,7 @@ class RLADTQC(RLADAlgorithm, TQC):
 
         with frozen(self.critic):
             qf_pi = self.critic(data.observations, actions_pi).mean(dim=2).mean(dim=1, keepdim=True)
-            actor_weights = self.actor_weights(weights, data.observations, actions_pi)
-            actor_loss = weighted_mean(ent_coef * log_prob - qf_pi, actor_weights)
+            actor_loss = self.actor_objective(ent_coef * log_prob - qf_pi, qf_pi, data.observations, actions_pi, weights)
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
         self.actor.optimizer.step()
