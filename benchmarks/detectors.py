@@ -35,10 +35,9 @@ BATCH_SIZE = 256
 RESULTS = Path(__file__).parent / "results" / "detectors.json"
 DEFAULT_DETECTORS = [
     *(f"{name}{options}" for name in ("deep_svdd", "dagmm") for options in ("", ":atanh", ":residual", ":residual,atanh")),
-    "action_density",
-    "action_density:atanh",
+    *(f"{name}{options}" for name in ("action_density", "vae", "rnd") for options in ("", ":atanh")),
 ]
-LABELS = {"deep_svdd": "Deep SVDD", "dagmm": "DAGMM", "action_density": "ActionDensity"}
+LABELS = {"deep_svdd": "Deep SVDD", "dagmm": "DAGMM", "action_density": "ActionDensity", "vae": "VAE", "rnd": "RND"}
 # (b) once more with every action clipped to this bound before scoring
 CLIP_CHECK_BOUND = 0.99
 OPTIONS: dict[str, dict[str, Any]] = {"residual": {"action_features": "residual"}, "atanh": {"atanh_actions": True}}

@@ -11,6 +11,8 @@ from sklearn.metrics import roc_auc_score
 
 from sb3_rlad.detectors import (
     DAGMM,
+    RND,
+    VAE,
     ActionDensity,
     BaseDetector,
     DeepSVDD,
@@ -30,6 +32,8 @@ OBS_DIM, ACTION_DIM = 7, 3
 SMALL_SVDD: dict[str, Any] = {"hidden_sizes": (32,), "rep_dim": 8}
 SMALL_DAGMM: dict[str, Any] = {"hidden_sizes": (16,), "estimation_hidden_sizes": (8,), "n_components": 2}
 SMALL_DENSITY: dict[str, Any] = {"hidden_sizes": (32,), "n_components": 2}
+SMALL_VAE: dict[str, Any] = {"hidden_sizes": (32,), "n_samples": 4}
+SMALL_RND: dict[str, Any] = {"hidden_sizes": (32,), "embedding_dim": 8}
 FIT_KWARGS: dict[str, Any] = {"epochs": 4, "batch_size": 128, "seed": 0, "device": "cpu"}
 
 
@@ -46,12 +50,14 @@ def fitted() -> dict[str, BaseDetector]:
         "deep_svdd": DeepSVDD(**SMALL_SVDD).fit(data, **FIT_KWARGS),
         "dagmm": DAGMM(**SMALL_DAGMM).fit(data, **FIT_KWARGS),
         "action_density": ActionDensity(**SMALL_DENSITY).fit(data, **FIT_KWARGS),
+        "vae": VAE(**SMALL_VAE).fit(data, **FIT_KWARGS),
+        "rnd": RND(**SMALL_RND).fit(data, **FIT_KWARGS),
         "deep_svdd_residual": DeepSVDD(**SMALL_SVDD, action_features="residual").fit(data, **FIT_KWARGS),
         "dagmm_residual": DAGMM(**SMALL_DAGMM, action_features="residual").fit(data, **FIT_KWARGS),
     }
 
 
-@pytest.fixture(params=["deep_svdd", "dagmm", "action_density", "deep_svdd_residual", "dagmm_residual"])
+@pytest.fixture(params=["deep_svdd", "dagmm", "action_density", "vae", "rnd", "deep_svdd_residual", "dagmm_residual"])
 def detector(request: pytest.FixtureRequest, fitted: dict[str, BaseDetector]) -> BaseDetector:
     return fitted[request.param]
 
