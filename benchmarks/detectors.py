@@ -1,6 +1,6 @@
 """
 Detector benchmark: fit time, scoring time per 256 batch against one SB3 SAC gradient step (same run),
-and detection AUROC on the mini-d4rl medium datasets (DESIGN.md section 3). A detector is given as its
+and detection AUROC on the mini-d4rl medium datasets. A detector is given as its
 registered name with input options after a colon: ``deep_svdd``, ``deep_svdd:residual`` (``action_features="residual"``),
 ``deep_svdd:atanh`` (``atanh_actions=True``), ``deep_svdd:residual,atanh`` (both).
 

@@ -68,9 +68,10 @@ from gymnasium import spaces
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
+from sb3_rlad.common.files import write_text
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.config import dataset_ids, model_kwargs, plain_data, resolve_hyperparams, write_text
+from sb3_rlad.zoo.config import dataset_ids, model_kwargs, plain_data, resolve_hyperparams
 from sb3_rlad.zoo.runs import env_slug
 
 BENCHMARKS = Path(__file__).parent

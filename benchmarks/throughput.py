@@ -12,7 +12,6 @@ mostly the compilation). Writes ``benchmarks/results/throughput_<threads>threads
 
 import argparse
 import json
-import os
 import resource
 import statistics
 import time
@@ -28,6 +27,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 
 from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad.common.files import write_text
 from sb3_rlad.detectors import DAGMM, DeepSVDD
 from sb3_rlad.rlad_sac import RLADSAC
 
@@ -119,9 +119,7 @@ def main() -> None:
     }
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"throughput_{args.threads}threads.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, path)
+    write_text(path, json.dumps(result, indent=2))
 
     print(f"{buffer.dataset_name}, batch {BATCH_SIZE}, 256x256, {args.threads} torch thread(s), median of {args.repeats}")
     print("| variant | steps/s | vs SB3 SAC | vs RLADSAC none | warm-up s |\n|---|---|---|---|---|")

@@ -25,11 +25,12 @@ from pathlib import Path
 import pandas as pd
 
 from sb3_rlad import train
+from sb3_rlad.common.files import write_text
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.aggregate import markdown_table, plot_learning_curves, run_table, summary_table
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.backends import Display, Job, Outcome, run_local, run_ray
-from sb3_rlad.zoo.config import ConfigError, write_text
+from sb3_rlad.zoo.config import ConfigError
 from sb3_rlad.zoo.experiment import run_hyperparams
 from sb3_rlad.zoo.runs import env_slug, find_run
 

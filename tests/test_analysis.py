@@ -30,10 +30,10 @@ from sb3_rlad.analysis import (
 )
 from sb3_rlad.analysis.__main__ import main
 from sb3_rlad.bc import BC
-from sb3_rlad.common.offline import OfflineSAC
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
 from sb3_rlad.datasets import make_pendulum_dataset
 from sb3_rlad.rlad_sac import RLADSAC
+from sb3_rlad.sac import OfflineSAC
 
 from helpers import DETECTOR_FIT, SMALL_SVDD, small_net
 

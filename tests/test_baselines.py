@@ -48,8 +48,8 @@ def test_td3bc_defaults_are_the_papers() -> None:
     assert (model.alpha, model.learning_rate, model.batch_size, model.policy_delay) == (2.5, 3e-4, 256, 2)
     assert (model.target_policy_noise, model.target_noise_clip, model.tau, model.gamma) == (0.2, 0.5, 0.005, 0.99)
     assert model.policy_kwargs["net_arch"] == [256, 256]
-    assert not model.uses_detector
-    with pytest.raises(ValueError, match="weight_fn must be 'none'"):
+    assert not hasattr(model, "detector") and "weight_fn" not in vars(model)
+    with pytest.raises(TypeError, match="weight_fn"):
         TD3BC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5), device="cpu", weight_fn="inverse")
 
 

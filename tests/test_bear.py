@@ -11,11 +11,12 @@ import pytest
 import torch as th
 from stable_baselines3.common.logger import configure
 
-from sb3_rlad.bear import BEAR, RLADBEAR, BehaviourVAE, mmd
+from sb3_rlad.bear import BEAR, BehaviourVAE, mmd
 from sb3_rlad.bear.bear import MMDKernel
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.detectors import DeepSVDD
+from sb3_rlad.rlad_bear import RLADBEAR
 
 from helpers import (
     ACTION_SPACE,
@@ -38,7 +39,7 @@ def small_bear(**extra: Any) -> dict[str, Any]:
     return small_net(vae_net_arch=[32, 32], n_eval_samples=10, **extra)
 
 
-def make(algo: type[RLADBEAR], dataset: OfflineReplayBuffer, env: Any = None, **kwargs: Any) -> Any:
+def make(algo: type[BEAR], dataset: OfflineReplayBuffer, env: Any = None, **kwargs: Any) -> Any:
     settings = {"batch_size": 64, "learning_rate": 1e-3, "actor_learning_rate": 1e-3, "vae_learning_rate": 1e-3,
                 "warmup_steps": 50, "n_target_samples": 4, "mmd_sigma": 1.0, **kwargs}  # fmt: skip
     return algo("MlpPolicy", env or Bandit(), dataset=dataset, seed=0, device="cpu", policy_kwargs=small_bear(), **settings)
@@ -201,7 +202,8 @@ def test_defaults_are_d3rlpys_reproduction() -> None:
     assert (model.warmup_steps, model.vae_kl_weight) == (40_000, 0.5)
     assert model.policy.vae_net_arch == [750, 750] and model.policy.vae_latent_dim == 2
     assert model.policy.n_eval_samples == 100 and len(model.critic.q_networks) == 2
-    assert model.policy.net_arch == [256, 256] and not model.uses_detector
+    assert model.policy.net_arch == [256, 256]
+    assert not hasattr(model, "detector") and "weight_fn" not in vars(model)
 
 
 @pytest.mark.parametrize(
@@ -212,12 +214,16 @@ def test_defaults_are_d3rlpys_reproduction() -> None:
         ({"n_mmd_samples": 0}, "n_mmd_samples must be at least 1"),
         ({"mmd_sigma": 0.0}, "mmd_sigma and lagrange_init must be positive"),
         ({"use_sde": True}, "use_sde must be False"),
-        ({"weight_fn": "inverse"}, "BEAR has no RLAD weighting"),
     ],
 )
 def test_bad_settings_are_refused(kwargs: dict[str, Any], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         BEAR("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", **kwargs)
+
+
+def test_bear_has_no_detector_settings() -> None:
+    with pytest.raises(TypeError, match="weight_fn"):
+        BEAR("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", weight_fn="inverse")
 
 
 # RLADBEAR

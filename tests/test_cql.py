@@ -11,8 +11,9 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad import OfflineReplayBuffer
-from sb3_rlad.cql import CQL, RLADCQL
+from sb3_rlad.cql import CQL
 from sb3_rlad.detectors import DeepSVDD
+from sb3_rlad.rlad_cql import RLADCQL
 
 from helpers import (
     ACTION_SPACE,
@@ -185,11 +186,12 @@ def test_defaults_are_corls(bandit: OfflineReplayBuffer) -> None:
     assert (model.cql_alpha, model.cql_n_actions, model.lagrange_threshold, model.backup_entropy) == (10.0, 10, None, False)
     assert (model.learning_rate, model.actor_learning_rate, model.batch_size, model.bc_steps) == (3e-4, 3e-5, 256, 0)
     assert (model.tau, model.gamma, model.ent_coef, model.target_entropy) == (0.005, 0.99, "auto", -1.0)
-    assert model.policy_kwargs.get("net_arch", [256, 256]) == [256, 256] and not model.uses_detector
+    assert model.policy_kwargs.get("net_arch", [256, 256]) == [256, 256]
+    assert not hasattr(model, "detector") and "weight_fn" not in vars(model)
     assert model.ent_coef_optimizer is not None
     assert model.actor.optimizer.param_groups[0]["lr"] == model.ent_coef_optimizer.param_groups[0]["lr"] == 3e-5
     assert model.critic.optimizer.param_groups[0]["lr"] == 3e-4
-    with pytest.raises(ValueError, match="weight_fn must be 'none'"):
+    with pytest.raises(TypeError, match="weight_fn"):
         CQL("MlpPolicy", Bandit(), dataset=bandit, device="cpu", weight_fn="inverse")
     for bad in ({"cql_alpha": -1.0}, {"cql_n_actions": 0}, {"bc_steps": -1}, {"compile_update": True}):
         with pytest.raises(ValueError, match=f"{next(iter(bad))} must be"):

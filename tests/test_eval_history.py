@@ -5,8 +5,8 @@ import pytest
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.common.callbacks import OfflineEvalCallback
-from sb3_rlad.common.offline import OfflineSAC
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.sac import OfflineSAC
 
 
 def test_restored_history_is_kept_and_continued(tmp_path: Path) -> None:

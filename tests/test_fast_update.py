@@ -117,7 +117,7 @@ def test_compiled_update_is_the_eager_update_saved_and_loaded(
     # would differ had the compiled graph not applied them.
     statistics = logged_statistics(compiled)
     assert statistics == pytest.approx(logged_statistics(eager), rel=1e-4)
-    assert statistics["weight_min"] < 0.9
+    assert statistics["rlad/weight_min"] < 0.9
 
     compiled.save(tmp_path / "model.zip")
     loaded = RLADSAC.load(tmp_path / "model.zip", dataset=pendulum, device="cpu")
@@ -132,7 +132,7 @@ def test_compiled_update_scores_with_residual_atanh_detectors(pendulum: OfflineR
     eager = make_rlad(pendulum, detector=detector)
     compiled = make_rlad(pendulum, detector=detector, compile_update=True)
     assert_all_close(trained(compiled, 3, seed=1), trained(eager, 3, seed=1))
-    assert logged_statistics(compiled)["weight_min"] < 0.9
+    assert logged_statistics(compiled)["rlad/weight_min"] < 0.9
 
 
 def test_compiled_update_refuses_gsde(pendulum: OfflineReplayBuffer) -> None:

@@ -1,6 +1,8 @@
 """IQL: the expectile loss, learning tests with known answers, the actor's schedule, save/load, no env steps."""
 
+import json
 import math
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +13,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.bc import GaussianBC
-from sb3_rlad.common.rlad import DivergenceError
+from sb3_rlad.common.offline import DivergenceError
 from sb3_rlad.iql import IQL
 from sb3_rlad.iql.iql import expectile_loss
 
@@ -117,15 +119,16 @@ def test_iql_defaults_are_the_papers() -> None:
     assert (model.learning_rate, model.batch_size, model.tau, model.gamma) == (3e-4, 256, 0.005, 0.99)
     assert model.policy.net_arch == [256, 256] and model.policy.n_critics == 2
     assert (model.actor.log_std_min, model.actor.log_std_max) == (-5.0, 2.0)
-    assert not model.uses_detector
+    assert not hasattr(model, "detector") and "weight_fn" not in vars(model)
     bad_settings: list[tuple[dict[str, Any], str]] = [
         ({"expectile": 1.0}, "expectile"),
         ({"actor_lr_schedule": "linear"}, "actor_lr_schedule"),
-        ({"weight_fn": "inverse"}, "weight_fn must be 'none'"),
     ]
     for bad, match in bad_settings:
         with pytest.raises(ValueError, match=match):
             IQL("MlpPolicy", Bandit(), dataset=dataset, device="cpu", **bad)
+    with pytest.raises(TypeError, match="weight_fn"):
+        IQL("MlpPolicy", Bandit(), dataset=dataset, device="cpu", weight_fn="inverse")
 
 
 def test_divergence_guard_watches_the_q_values() -> None:
@@ -143,6 +146,10 @@ def test_learn_never_steps_the_env_and_save_load_round_trips(tmp_path: Path) -> 
     obs = np.random.default_rng(2).uniform(-1, 1, (8, 2)).astype(np.float32)
     actions, _ = model.predict(obs, deterministic=True)
     model.save(tmp_path / "model.zip")
+    with zipfile.ZipFile(tmp_path / "model.zip") as archive:
+        saved_fields = set(json.loads(archive.read("data")))
+    assert not {"detector_name", "detector_kwargs", "weight_fn", "w_max", "actor_penalty"} & saved_fields
+    assert not (tmp_path / "model.detector.pt").exists()
     loaded = IQL.load(tmp_path / "model.zip", env=Bandit(), device="cpu", dataset=dataset)
     np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], actions)
     for before, after in zip(model.policy.state_dict().values(), loaded.policy.state_dict().values(), strict=True):

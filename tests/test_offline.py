@@ -15,8 +15,9 @@ from stable_baselines3.common.logger import configure
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.common.callbacks import OfflineEvalCallback
-from sb3_rlad.common.offline import OfflineSAC, OfflineTD3
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.sac import OfflineSAC
+from sb3_rlad.td3 import OfflineTD3
 
 from helpers import StepCounter, small_net
 

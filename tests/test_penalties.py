@@ -8,10 +8,10 @@ import torch as th
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad import OfflineReplayBuffer
-from sb3_rlad.bear import RLADBEAR
 from sb3_rlad.common import fast_step
-from sb3_rlad.cql import RLADCQL
 from sb3_rlad.detectors import ActionDensity, BaseDetector
+from sb3_rlad.rlad_bear import RLADBEAR
+from sb3_rlad.rlad_cql import RLADCQL
 from sb3_rlad.rlad_crossq import RLADCrossQ
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
@@ -67,21 +67,22 @@ def test_each_penalty_changes_the_update_and_is_logged(
     host: type, penalty: dict[str, float], dataset: OfflineReplayBuffer, density: Any
 ) -> None:
     """Without loss weights (weight_fn="none") the detector is used by the penalty alone."""
+    settings: dict[str, Any] = {**penalty, **host_kwargs(host)}
     plain = make(host, dataset, weight_fn="none", **host_kwargs(host))
-    penalized = make(host, dataset, detector=density, weight_fn="none", **penalty, **host_kwargs(host))
+    penalized = make(host, dataset, detector=density, weight_fn="none", **settings)
     assert penalized.uses_detector and not penalized.weights_losses
     ours, theirs = parameters_after(penalized, 6), parameters_after(plain, 6)
     assert any(not th.equal(value, theirs[name]) for name, value in ours.items())
     logged = set(penalized._statistic_sums)
-    assert ("penalty_actor_z" in logged) == ("actor_penalty" in penalty)
-    assert ("penalty_target" in logged) == ("target_penalty" in penalty)
-    assert "weight_mean" not in logged
+    assert ("rlad/penalty_actor_z" in logged) == ("actor_penalty" in penalty)
+    assert ("rlad/penalty_target" in logged) == ("target_penalty" in penalty)
+    assert "rlad/weight_mean" not in logged
 
 
 def reference_actor_loss(model: RLADSAC, data: ReplayBufferSamples, actions: th.Tensor, log_prob: th.Tensor) -> th.Tensor:
     """SAC's objective over its batch mean |Q|, plus lambda times the mean standardized score, written out."""
     detector = model.detector
-    assert detector is not None
+    assert detector is not None and model.log_ent_coef is not None
     q_values = th.min(th.cat(model.critic(data.observations, actions), dim=1), dim=1, keepdim=True).values
     ent_coef = th.exp(model.log_ent_coef.detach())
     objective = (ent_coef * log_prob - q_values).mean() / q_values.detach().abs().mean()
@@ -95,6 +96,7 @@ def test_actor_penalty_gradient_matches_autograd_reference(dataset: OfflineRepla
     model = make(RLADSAC, dataset, detector=density, weight_fn="none", actor_penalty=2.5)
     data = batch(dataset)
     actions, log_prob = model.actor.action_log_prob(data.observations)
+    assert model.log_ent_coef is not None
     ent_coef = th.exp(model.log_ent_coef.detach())
     loss = model._actor_loss(data, actions, log_prob.reshape(-1, 1), ent_coef, None)
     expected = reference_actor_loss(model, data, actions, log_prob.reshape(-1, 1))

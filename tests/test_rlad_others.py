@@ -12,9 +12,10 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_rlad import RLADTD3, RLADTQC, OfflineReplayBuffer, RLADCrossQ
-from sb3_rlad.common.rlad import DivergenceError, RLADAlgorithm
+from sb3_rlad.common.offline import DivergenceError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
+from sb3_rlad.rlad import RLADMixin
 
 from helpers import DETECTOR_FIT, SMALL_SVDD, RecordingDetector, StepCounter, small_net
 
@@ -22,7 +23,7 @@ N_STEPS = 12  # several delayed actor updates of TD3 (every 2) and CrossQ (every
 
 
 class Algorithm(NamedTuple):
-    rlad: type[RLADAlgorithm]
+    rlad: type[RLADMixin]
     host: type[OffPolicyAlgorithm]
     kwargs: dict[str, Any]
 

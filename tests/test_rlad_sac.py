@@ -10,9 +10,11 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 
 from sb3_rlad import OfflineReplayBuffer
-from sb3_rlad.common.rlad import DivergenceError, detector_path, weighted_mse
+from sb3_rlad.common.losses import weighted_mse
+from sb3_rlad.common.offline import DivergenceError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
+from sb3_rlad.rlad import detector_path
 from sb3_rlad.rlad_sac import RLADSAC
 
 from helpers import DETECTOR_FIT, SMALL_SVDD, RecordingDetector, small_net

@@ -202,3 +202,11 @@ def test_trained_agent_continues_in_a_new_run(conf: Path, tmp_path: Path) -> Non
     np.testing.assert_array_equal(evaluations["results"][:2], np.load(first / "evaluations.npz")["results"])
     config = yaml.safe_load((second / "config.yml").read_text())
     assert config["n_timesteps"] == 300 and config["policy_kwargs"] == {"net_arch": [32, 32]}
+
+
+def test_detector_flags_are_refused_for_baselines() -> None:
+    args = train.make_parser().parse_args(["--algo", "iql", "--env", PENDULUM_DATASET_ID, "--detector", "dagmm"])
+    with pytest.raises(ConfigError, match=r"--detector and --detector-epochs apply to the RLAD algorithms only, not to iql"):
+        experiment.run_hyperparams(args)
+    hyperparams = resolve_hyperparams("iql", PENDULUM_DATASET_ID, None)
+    assert not {"detector", "weight_fn", "w_max", "actor_penalty"} & set(hyperparams)

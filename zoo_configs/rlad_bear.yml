@@ -12,7 +12,7 @@
 #   100 evaluation samples, no entropy term (its temperature is fixed at 1e-20: ent_coef 0), gamma 0.99,
 #   tau 0.005. rail-berkeley/d4rl_evaluations (bear/examples/bear_hdf5_d4rl.py, rlkit/torch/sac/bear.py)
 #   uses the same values.
-# - RLAD: the paper's detector and weight map (DESIGN.md sections 2 and 3): Deep SVDD, 1/score capped at 1.
+# - RLAD: the paper's detector and weight map: Deep SVDD, 1/score capped at 1.
 # - n_timesteps: the project's D4RL protocol (CORL: 1M gradient steps; d3rlpy's script runs 500k).
 # - Pendulum (the embedded random-policy dataset): untuned; 20000 steps and learning rate 1e-3 (actor and
 #   critic) as the other configs' entry (RL Zoo's Pendulum-v1 SAC), warm start 8% of the run as d3rlpy's 40k of 500k.

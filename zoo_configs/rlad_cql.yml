@@ -15,7 +15,7 @@
 # - Networks: 256x256 MLPs (CORL and the authors use three hidden layers of 256; the other algorithms here use two).
 # - Pendulum (the embedded random-policy dataset): 20000 steps and learning rates 1e-3 as sac.yml's entry
 #   (RL Zoo's tuned Pendulum-v1 values for SAC).
-# - RLAD (DESIGN.md section 1): the weights w(s', a'~pi(s')) multiply the Bellman error and the actor loss;
+# - RLAD: the weights w(s', a'~pi(s')) multiply the Bellman error and the actor loss;
 #   the conservative term is not weighted. Detector and weight map as rlad_sac.yml.
 # Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset and in the
 # Adroit entries' Lagrange settings.
@@ -35,7 +35,7 @@ default: &rlad-cql-defaults
   policy_kwargs: "dict(net_arch=[256, 256])"
   dataset_kwargs:
     normalize_observations: true
-  # The paper's detector and weight map (DESIGN.md sections 2 and 3): Deep SVDD, 1/score capped at 1
+  # The paper's detector and weight map: Deep SVDD, 1/score capped at 1
   detector: deep_svdd
   w_max: 1.0
 

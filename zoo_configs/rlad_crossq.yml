@@ -6,7 +6,7 @@
 # Where the values come from:
 # - D4RL protocol as run by CORL (Tarasov et al. 2022) and the paper's MuJoCo/Adroit tables: 1M gradient
 #   steps, batch 256, Adam learning rate 3e-4, gamma 0.99, tau 0.005, 256x256 MLPs; evaluation every
-#   5,000 steps over 10 episodes is the train CLI's default (DESIGN.md section 4).
+#   5,000 steps over 10 episodes is the train CLI's default.
 # - CrossQ is built around its own architecture: learning rate 1e-3, policy_delay 3 and its batch-normalized
 #   256x256 actor / 1024x1024 critics are sb3-contrib's defaults (the CrossQ paper's), not the 256x256 / 3e-4 above.
 # - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
@@ -19,7 +19,7 @@ default: &rlad-crossq-defaults
   learning_rate: !!float 1e-3
   batch_size: 256
   gamma: 0.99
-  # The paper's detector and weight map (DESIGN.md sections 2 and 3): Deep SVDD, 1/score capped at 1
+  # The paper's detector and weight map: Deep SVDD, 1/score capped at 1
   detector: deep_svdd
   w_max: 1.0
 

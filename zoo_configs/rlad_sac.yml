@@ -6,7 +6,7 @@
 # Where the values come from:
 # - D4RL protocol as run by CORL (Tarasov et al. 2022) and the paper's MuJoCo/Adroit tables: 1M gradient
 #   steps, batch 256, Adam learning rate 3e-4, gamma 0.99, tau 0.005, 256x256 MLPs; evaluation every
-#   5,000 steps over 10 episodes is the train CLI's default (DESIGN.md section 4).
+#   5,000 steps over 10 episodes is the train CLI's default.
 # - SAC-specific values (ent_coef auto, target_entropy auto) are SB3's defaults.
 # - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
 #   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
@@ -20,7 +20,7 @@ default: &rlad-sac-defaults
   gamma: 0.99
   tau: 0.005
   policy_kwargs: "dict(net_arch=[256, 256])"
-  # The paper's detector and weight map (DESIGN.md sections 2 and 3): Deep SVDD, 1/score capped at 1
+  # The paper's detector and weight map: Deep SVDD, 1/score capped at 1
   detector: deep_svdd
   w_max: 1.0
 

@@ -4,7 +4,6 @@ The analysis figures: weight vs Q_difference densities (paper figures 2 and 4), 
 with the same stem.
 """
 
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -16,6 +15,7 @@ from matplotlib.figure import Figure
 from sklearn.manifold import TSNE
 
 from sb3_rlad.analysis.qvalues import QFunction, StateActionSet, scale_actions
+from sb3_rlad.common.files import atomic_path
 from sb3_rlad.datasets.writing import seeded_rng
 
 SET_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:purple")
@@ -33,13 +33,10 @@ def _save(figure: Figure, table: pd.DataFrame, path: str | Path) -> Path:
     Figures are built with matplotlib's object-oriented API, so no pyplot backend is chosen or changed.
     """
     path = Path(path).with_suffix(".png")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.partial")
-    figure.savefig(partial, format="png", dpi=120, bbox_inches="tight")
-    os.replace(partial, path)
-    partial = path.with_name(f".{path.stem}.csv.partial")
-    table.to_csv(partial, index=False, float_format="%.6g")
-    os.replace(partial, path.with_suffix(".csv"))
+    with atomic_path(path) as partial:
+        figure.savefig(partial, format="png", dpi=120, bbox_inches="tight")
+    with atomic_path(path.with_suffix(".csv")) as partial:
+        table.to_csv(partial, index=False, float_format="%.6g")
     return path
 
 

@@ -22,9 +22,9 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
-from sb3_rlad.common.rlad import RLADAlgorithm
 from sb3_rlad.datasets.online import OnlineRun, OnlineRunConfig
 from sb3_rlad.datasets.writing import seeded_rng
+from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo.algos import ALGOS
 
 Reduction = Literal["min", "mean"]
@@ -140,7 +140,7 @@ class QFunction:
     @property
     def weighted(self) -> bool:
         """:return: Whether the model weights its losses with a detector (an RLAD model), so :meth:`weights` exists"""
-        return isinstance(self.model, RLADAlgorithm) and self.model.uses_detector and self.model.detector is not None
+        return isinstance(self.model, RLADMixin) and self.model.uses_detector and self.model.detector is not None
 
     def model_inputs(self, observations: np.ndarray, actions: np.ndarray) -> tuple[th.Tensor, th.Tensor]:
         """
@@ -194,7 +194,7 @@ class QFunction:
         """
         if not self.weighted:
             raise ValueError(f"{type(self.model).__name__} has no detector weighting: only an RLAD model has weights")
-        assert isinstance(self.model, RLADAlgorithm)
+        assert isinstance(self.model, RLADMixin)
         obs, scaled = self.model_inputs(observations, actions)
         return self.model.sample_weights(obs, scaled).cpu().numpy().astype(np.float64)
 

@@ -9,8 +9,8 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.bc.policies import ActorPolicy, DeterministicActor, DeterministicPolicy, GaussianActor, GaussianPolicy
-from sb3_rlad.common.offline import DatasetLike
-from sb3_rlad.common.rlad import RLADAlgorithm, no_weighting, weighted_mean
+from sb3_rlad.common.losses import weighted_mean
+from sb3_rlad.common.offline import DatasetLike, OfflineAlgorithm
 from sb3_rlad.common.target_update import TargetUpdater
 
 SelfBC = TypeVar("SelfBC", bound="BC")
@@ -77,7 +77,7 @@ class _OffPolicyHost(OffPolicyAlgorithm):
             self._setup_model()
 
 
-class BC(RLADAlgorithm, _OffPolicyHost):
+class BC(OfflineAlgorithm, _OffPolicyHost):
     """
     Behaviour cloning, the deterministic (MSE) variant: an actor-only policy with TD3's tanh-MLP actor,
     regressed on the dataset's actions, ``mean_b mean_j (pi(s_b)_j - a_bj)^2``, one Adam step per gradient step.
@@ -93,8 +93,7 @@ class BC(RLADAlgorithm, _OffPolicyHost):
     :param learning_rate: Adam learning rate (a constant or a schedule of the remaining progress)
     :param batch_size: Minibatch size of each gradient step
     :param policy_kwargs: Arguments of the policy (``net_arch`` default ``[256, 256]``, ...)
-    :param kwargs: The offline algorithm's other arguments (seed, device, verbose, tensorboard_log, ...);
-        ``weight_fn`` may only be ``"none"``
+    :param kwargs: The offline algorithm's other arguments (seed, device, verbose, tensorboard_log, ...)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": DeterministicPolicy}
@@ -112,7 +111,6 @@ class BC(RLADAlgorithm, _OffPolicyHost):
         policy_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
-        no_weighting(type(self).__name__, kwargs)
         super().__init__(
             policy,
             env,
@@ -192,8 +190,7 @@ class GaussianBC(BC):
     :param learning_rate: Adam learning rate (a constant or a schedule of the remaining progress)
     :param batch_size: Minibatch size of each gradient step
     :param policy_kwargs: Arguments of the policy (``net_arch`` default ``[256, 256]``, log std settings)
-    :param kwargs: The offline algorithm's other arguments (seed, device, verbose, tensorboard_log, ...);
-        ``weight_fn`` may only be ``"none"``
+    :param kwargs: The offline algorithm's other arguments (seed, device, verbose, tensorboard_log, ...)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": GaussianPolicy}

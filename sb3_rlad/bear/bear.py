@@ -1,4 +1,4 @@
-"""BEAR (Kumar et al. 2019) on SAC's networks, and RLADBEAR, its RLAD-weighted version."""
+"""BEAR (Kumar et al. 2019) on SAC's networks."""
 
 import math
 from typing import Any, ClassVar, Literal, TypeVar
@@ -11,10 +11,10 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 from sb3_rlad.bear.policies import BEARPolicy, BehaviourVAE, MlpPolicy
 from sb3_rlad.common.distributions import actor_log_prob, sample_squashed_gaussian
 from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, no_weighting, weighted_ensemble_mse
+from sb3_rlad.common.losses import frozen, weighted_ensemble_mse
+from sb3_rlad.common.offline import OfflineAlgorithm
 
 MMDKernel = Literal["laplacian", "gaussian"]
-SelfRLADBEAR = TypeVar("SelfRLADBEAR", bound="RLADBEAR")
 SelfBEAR = TypeVar("SelfBEAR", bound="BEAR")
 
 
@@ -41,10 +41,10 @@ def mmd(samples_x: th.Tensor, samples_y: th.Tensor, kernel: MMDKernel = "laplaci
     return (squared + 1e-6).sqrt()
 
 
-class RLADBEAR(RLADAlgorithm, SAC):
+class BEAR(OfflineAlgorithm, SAC):
     """
     BEAR ("Stabilizing Off-Policy Q-Learning via Bootstrapping Error Reduction", Kumar et al. 2019,
-    https://arxiv.org/abs/1906.00949) trained offline with anomaly-detection weights (RLAD).
+    https://arxiv.org/abs/1906.00949) trained offline.
 
     Every gradient step:
 
@@ -52,17 +52,16 @@ class RLADBEAR(RLADAlgorithm, SAC):
     2. Target: ``n_target_samples`` actions a'_i ~ pi(s'); ``v_i = lambda min_j Qtarget_j(s', a'_i) +
        (1 - lambda) max_j Qtarget_j(s', a'_i)``; a'* = argmax_i v_i (the action whose value the target uses, also
        the one the detector scores); ``y = r + gamma (1 - d) (v* - ent_coef log pi(a'*|s'))``.
-    3. Critic: ``sum_j mean_b[w_b (Q_j(s_b, a_b) - y_b)^2]`` with w = f(score(s', a'*)) (DESIGN.md section 1).
-    4. Actor: ``mean_b[w_b (ent_coef log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b))] + mean_b[lagrange (MMD_b - mmd_threshold)]``,
+    3. Critic: ``sum_j mean_b[(Q_j(s_b, a_b) - y_b)^2]``.
+    4. Actor: ``mean_b[ent_coef log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b)] + mean_b[lagrange (MMD_b - mmd_threshold)]``,
        MMD between ``n_mmd_samples`` pre-tanh actions of pi(s_b) and of the VAE at s_b (the VAE's samples carry
-       no gradient). The weights multiply the policy-improvement term only: the MMD term is the support
-       constraint, which an atypical bootstrap should not loosen. For the first ``warmup_steps`` gradient steps
-       the actor minimizes the MMD term alone (and the entropy coefficient is not updated).
+       no gradient). For the first ``warmup_steps`` gradient steps the actor minimizes the MMD term alone (and
+       the entropy coefficient is not updated).
     5. Lagrange multiplier: one Adam step on ``-lagrange * mean_b(MMD_b - mmd_threshold)`` over log lagrange (dual
        gradient ascent: it grows while the MMD is above the threshold), log lagrange clipped to ``log_lagrange_bounds``.
     6. Entropy coefficient (if learned, ``ent_coef="auto"``) and target networks: SB3's SAC.
 
-    With ``weight_fn="none"`` this is :class:`BEAR`. Defaults are one documented set for D4RL MuJoCo:
+    Defaults are one documented set for D4RL MuJoCo:
     d3rlpy's reproduction script (takuseno/d3rlpy ``reproductions/offline/bear.py``, commit 38c34b6): actor
     learning rate 1e-4, critic 3e-4, VAE 3e-4 with 750x750 layers and latent 2 x action_dim, Lagrange
     multiplier 1e-3 starting at 1, batch 256, 256x256 actor and critic, 2 critics, lambda 0.75, 10 target
@@ -95,17 +94,6 @@ class RLADBEAR(RLADAlgorithm, SAC):
     :param log_lagrange_bounds: Range the log Lagrange multiplier is clipped to after each step
     :param warmup_steps: Gradient steps during which the actor minimizes the MMD term only
     :param vae_kl_weight: Weight of the KL term of the VAE loss
-    :param detector: A detector name (fitted on the dataset at the start of ``learn()``), a fitted detector or
-        the path of its ``.pt`` file
-    :param detector_kwargs: Hyperparameters of a detector given by name
-    :param detector_fit_kwargs: ``fit()`` arguments of a detector given by name
-    :param weight_fn: ``"inverse"``, ``"sigmoid"``, ``"exp"``, ``"none"`` or a callable; None: the detector's
-        paper choice (1/x for Deep SVDD, sigmoid(-x) for DAGMM)
-    :param w_max: Upper bound on the weights (None: unbounded)
-    :param calibration: Score calibration: ``"auto"`` (the detector's), ``"ratio"``, ``"zscore"``, ``"none"``
-    :param actor_weighting: Weights of the actor's Q term: ``"next"`` (the critic's), ``"current"`` (w(s, a~)) or ``"none"``
-    :param max_abs_q: Bound on |Q| beyond which training stops with a ``DivergenceError``
-    :param divergence_check_interval: Gradient steps between two divergence checks
     :param policy_kwargs: :class:`BEARPolicy` arguments (net_arch, n_critics, vae_net_arch, vae_latent_dim,
         n_eval_samples, ...)
     :param kwargs: SAC's other arguments (target_update_interval, target_entropy, seed, device, verbose,
@@ -274,34 +262,6 @@ class RLADBEAR(RLADAlgorithm, SAC):
             self.log_lagrange.clamp_(*self.log_lagrange_bounds)
         losses.update(actor_loss=actor_loss, mmd=distance.mean(), lagrange=lagrange, lagrange_loss=lagrange_loss)
         return losses
-
-    def learn(
-        self: SelfRLADBEAR,
-        total_timesteps: int,
-        callback: Any = None,
-        log_interval: int = 1000,
-        tb_log_name: str = "RLADBEAR",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfRLADBEAR:
-        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
-
-
-class BEAR(RLADBEAR):
-    """
-    BEAR: "Stabilizing Off-Policy Q-Learning via Bootstrapping Error Reduction" (Kumar et al. 2019,
-    https://arxiv.org/abs/1906.00949), trained offline: :class:`RLADBEAR` without weights (``weight_fn="none"``,
-    no detector). See :class:`RLADBEAR` for the update and where each default comes from.
-
-    :param policy: The policy model to use (``MlpPolicy``: :class:`BEARPolicy`)
-    :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
-    :param kwargs: :class:`RLADBEAR`'s arguments (dataset, learning rates, BEAR's settings, SAC's, ...);
-        ``weight_fn`` may only be ``"none"``
-    """
-
-    def __init__(self, policy: str | type[BEARPolicy], env: Any = None, **kwargs: Any):
-        no_weighting(type(self).__name__, kwargs)
-        super().__init__(policy, env, **kwargs)
 
     def learn(
         self: SelfBEAR,

@@ -9,6 +9,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
 
+from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.reference_scores import ReferenceScores
 
@@ -164,6 +165,5 @@ class OfflineEvalCallback(EvalCallback):
             "ep_lengths": np.asarray(self.evaluations_length),
             "normalized_scores": np.asarray(self.evaluations_normalized),
         }
-        tmp_path = f"{self.log_path}.tmp.npz"
-        np.savez(tmp_path, **arrays)
-        os.replace(tmp_path, f"{self.log_path}.npz")
+        with atomic_path(f"{self.log_path}.npz") as partial:
+            np.savez(partial, **arrays)

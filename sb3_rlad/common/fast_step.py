@@ -175,6 +175,20 @@ def gradient_descent(loss: th.Tensor, adam: AdamTensors) -> None:
     adam_update(adam, th.autograd.grad(loss, adam.params))
 
 
+def descend(loss: th.Tensor, optimizer: FunctionalAdam | AdamTensors) -> None:
+    """
+    One optimizer step on ``loss``, the one convention of the gradient steps: :meth:`FunctionalAdam.descend` in
+    the eager step, :func:`gradient_descent` on the optimizer's tensors inside a compiled one.
+
+    :param loss: A 0-d loss
+    :param optimizer: The optimizer's :class:`FunctionalAdam`, or its :class:`AdamTensors` in a compiled step
+    """
+    if isinstance(optimizer, AdamTensors):
+        gradient_descent(loss, optimizer)
+    else:
+        optimizer.descend(loss)
+
+
 def compile_step(step: Callable[..., Any]) -> Callable[..., Any]:
     """
     :param step: A function doing a whole gradient step with :func:`gradient_descent`

@@ -5,22 +5,27 @@ from typing import Any, TypeAlias, TypeVar
 
 import minari
 import torch as th
-from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, TrainFreq
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, ReplayBufferSamples, RolloutReturn, TrainFreq
 from stable_baselines3.common.utils import get_device, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rlad.common.env_util import make_env
+from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.target_update import TargetUpdater
 
 DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | Sequence[str | minari.MinariDataset]
 SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
 
 # Interaction settings that have no meaning when there is no interaction.
 ONLINE_ONLY_KWARGS = ("learning_starts", "train_freq", "gradient_steps", "buffer_size", "replay_buffer_class")
+
+
+class DivergenceError(RuntimeError):
+    """Training produced a non-finite loss or Q-values beyond the configured bound."""
 
 
 def as_offline_buffer(dataset: DatasetLike, device: Any = "auto") -> OfflineReplayBuffer:
@@ -44,14 +49,45 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     per gradient step. The environment only provides the spaces and serves for evaluation: it is
     never stepped during ``learn()``. ``log_interval`` is in gradient steps.
 
+    What every offline algorithm shares lives here: the gradient-step loop (an algorithm implements
+    :meth:`_gradient_step` and logs it with :meth:`record_update`), the statistics logged without a host sync
+    per update, the divergence guard, the soft target updates and the fused optimizers. Two hooks let a layer
+    above act on the pairs the critic bootstraps from and on the actor loss (RLAD's weights and penalties):
+    :meth:`bootstrap_terms` and :meth:`actor_objective`; here they leave the update as the algorithm's own.
+
     :param policy: The policy model to use (MlpPolicy, ...)
     :param env: The environment (or its id) of the dataset; default: the dataset's own env
     :param dataset: The data: an ``OfflineReplayBuffer`` or Minari id(s). Only a model being loaded may lack one.
+    :param max_abs_q: Training stops with a :class:`DivergenceError` when a Q-value exceeds this in magnitude
+    :param divergence_check_interval: Gradient steps between two divergence checks (each is one host sync);
+        the error names the first bad step, and ``save()`` always checks first
+    :param fused_optimizers: Run the optimizers' updates as PyTorch's fused kernels (Adam: the same update,
+        2.5x faster on CPU, equal to the loop implementation within float rounding); False keeps SB3's
+        default implementation, bit for bit
     :param kwargs: The host algorithm's other arguments (interaction settings such as ``learning_starts``
         or ``train_freq`` are refused: there is no interaction)
     """
 
-    def __init__(self, policy: Any, env: GymEnv | str | None = None, *, dataset: DatasetLike | None = None, **kwargs: Any):
+    # Set by the host algorithm's _setup_model() (SAC, TD3, TQC, CrossQ)
+    critic: Any
+    critic_target: Any
+    batch_norm_stats: list[th.Tensor]
+    batch_norm_stats_target: list[th.Tensor]
+
+    def __init__(
+        self,
+        policy: Any,
+        env: GymEnv | str | None = None,
+        *,
+        dataset: DatasetLike | None = None,
+        max_abs_q: float = 1e6,
+        divergence_check_interval: int = 100,
+        fused_optimizers: bool = True,
+        **kwargs: Any,
+    ):
+        self.max_abs_q = max_abs_q
+        self.divergence_check_interval = divergence_check_interval
+        self.fused_optimizers = fused_optimizers
         init_setup_model = kwargs.pop("_init_setup_model", True)
         online_only = [key for key in ONLINE_ONLY_KWARGS if key in kwargs]
         if online_only:
@@ -78,6 +114,13 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if init_setup_model:
             self._setup_model()
 
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._target_updaters = self._make_target_updaters()
+        if self.fused_optimizers:
+            self._fuse_optimizers()
+        self._reset_update_statistics()
+
     def set_dataset(self, dataset: DatasetLike) -> None:
         """
         Use ``dataset`` as the model's replay buffer, for instance after :meth:`load`.
@@ -99,6 +142,167 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if not isinstance(self.replay_buffer, OfflineReplayBuffer):
             raise ValueError(f"This {type(self).__name__} has no dataset: pass dataset= to load() or call set_dataset()")
         return self.replay_buffer
+
+    # The training loop
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self._optimizers())
+        for _ in range(gradient_steps):
+            self._gradient_step(self.dataset.sample(batch_size))
+
+    def _gradient_step(self, data: ReplayBufferSamples) -> None:
+        """One update of the algorithm on a batch, logged with :meth:`record_update`."""
+        raise NotImplementedError
+
+    def _optimizers(self) -> list[th.optim.Optimizer]:
+        """:return: The optimizers whose learning rate follows the schedule: actor, critic, entropy coefficient"""
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        ent_coef_optimizer = getattr(self, "ent_coef_optimizer", None)
+        return optimizers if ent_coef_optimizer is None else [*optimizers, ent_coef_optimizer]
+
+    def _fuse_optimizers(self) -> None:
+        """Switch the optimizers that have a fused implementation to it, before their first step."""
+        for optimizer in self._optimizers():
+            if "fused" in optimizer.defaults:
+                for group in optimizer.param_groups:
+                    group["fused"], group["foreach"] = True, False
+
+    def _make_target_updaters(self) -> list[TargetUpdater]:
+        """:return: The soft updates of the target networks (by default the critic's, as in the SAC family)"""
+        return [TargetUpdater(self.critic, self.critic_target, self.batch_norm_stats, self.batch_norm_stats_target)]
+
+    def update_targets(self) -> None:
+        """Soft-update every target network with ``tau``."""
+        for updater in self._target_updaters:
+            updater.update(self.tau)
+
+    # Hooks of a layer that acts on the bootstrap and the actor loss (RLAD)
+
+    def bootstrap_terms(
+        self, next_observations: th.Tensor, next_actions: th.Tensor
+    ) -> tuple[th.Tensor | None, th.Tensor | None]:
+        """
+        :param next_observations: s' of the batch
+        :param next_actions: a', the actions the target bootstraps from
+        :return: Per-sample weights of the Bellman errors and penalties subtracted from the bootstrapped values,
+            each of shape (batch, 1) or None; here both None (the algorithm's own update)
+        """
+        return None, None
+
+    def actor_objective(
+        self,
+        objective: th.Tensor,
+        q_values: th.Tensor,
+        observations: th.Tensor,
+        actions_pi: th.Tensor,
+        bootstrap_weights: th.Tensor | None,
+    ) -> th.Tensor:
+        """
+        :param objective: The algorithm's per-sample actor loss, shape (batch, 1)
+        :param q_values: The Q-values in it, shape (batch, 1)
+        :param observations: s of the batch
+        :param actions_pi: The policy's actions the objective evaluates
+        :param bootstrap_weights: The weights :meth:`bootstrap_terms` gave this batch
+        :return: The actor loss; here ``mean_b objective_b``
+        """
+        return weighted_mean(objective, None)
+
+    # Logging and the divergence guard, without a host sync per update
+
+    def _reset_update_statistics(self) -> None:
+        self._statistic_sums: dict[str, th.Tensor] = {}
+        self._statistic_counts: dict[str, int] = {}
+        self._first_bad_update = th.full((), -1, dtype=th.long, device=self.device)
+        self._bad_quantity = th.zeros((), dtype=th.long, device=self.device)
+        # Statistics of the current update that a layer above adds, by their full logger key ("rlad/weight_mean")
+        self._layer_statistics: dict[str, th.Tensor] = {}
+        # Divergence code 1 + i names label i; the codes of an update's checks, by its loss names
+        self._divergence_labels: list[str] = []
+        self._divergence_codes: dict[tuple[str, ...], th.Tensor] = {}
+
+    def record_update(self, losses: dict[str, th.Tensor], q_values: th.Tensor | None) -> None:
+        """
+        Accumulate one update's statistics (logged at the next ``dump_logs()``) and watch for divergence.
+        Called once per gradient step, after ``_n_updates`` counts it. A loss that only some updates
+        have (a delayed actor update) is averaged over those updates.
+
+        :param losses: 0-d loss tensors by name (``critic_loss``, ``actor_loss``, ...), logged as ``train/<name>``
+        :param q_values: The critic's Q-values of the batch's (s, a); None for an algorithm without a critic
+            (BC): no ``mean_q`` and no Q bound check
+        """
+        q_statistics = {} if q_values is None else {"mean_q": q_values.mean()}
+        statistics = {**losses, **q_statistics, **self._layer_statistics}
+        detached = {name: value.detach() for name, value in statistics.items()}
+        for name, value in detached.items():
+            self._statistic_sums[name] = self._statistic_sums.get(name, 0.0) + value
+            self._statistic_counts[name] = self._statistic_counts.get(name, 0) + 1
+        checks = [~th.isfinite(detached[name]) for name in losses]
+        if q_values is not None:
+            checks.append(q_values.detach().abs().max() > self.max_abs_q)
+        bad = th.stack(checks)
+        # The codes list the Q check last, so they line up with the checks with or without it.
+        quantity = th.where(bad.any(), self._divergence_codes_of(tuple(losses))[bad.int().argmax()], 0)
+        is_first = (self._first_bad_update < 0) & (quantity > 0)
+        self._first_bad_update = th.where(is_first, self._n_updates, self._first_bad_update)
+        self._bad_quantity = th.where(is_first, quantity, self._bad_quantity)
+        if self._n_updates % self.divergence_check_interval == 0:
+            self.check_divergence()
+
+    def _divergence_codes_of(self, loss_names: tuple[str, ...]) -> th.Tensor:
+        """
+        :param loss_names: The losses of an update
+        :return: The divergence codes of its checks: each loss is finite, then |Q| is within max_abs_q
+        """
+        codes = self._divergence_codes.get(loss_names)
+        if codes is None:
+            labels = [f"{name} is not finite" for name in loss_names]
+            labels.append(f"a Q-value exceeds max_abs_q={self.max_abs_q:g} in magnitude")
+            self._divergence_labels.extend(label for label in labels if label not in self._divergence_labels)
+            codes = th.tensor([1 + self._divergence_labels.index(label) for label in labels], device=self.device)
+            self._divergence_codes[loss_names] = codes
+        return codes
+
+    def check_divergence(self) -> None:
+        """Raise a :class:`DivergenceError` naming the update and the quantity if training diverged."""
+        first_bad = int(self._first_bad_update)
+        if first_bad >= 0:
+            raise DivergenceError(
+                f"{type(self).__name__} diverged at gradient step {first_bad}: "
+                f"{self._divergence_labels[int(self._bad_quantity) - 1]}; the last saved checkpoint is the last good model"
+            )
+
+    def dump_logs(self) -> None:
+        for name, total in self._statistic_sums.items():
+            key = name if "/" in name else f"train/{name}"
+            self.logger.record(key, float(total) / self._statistic_counts[name])
+        self._statistic_sums = {}
+        self._statistic_counts = {}
+        super().dump_logs()
+
+    def _excluded_save_params(self) -> list[str]:
+        return [
+            *super()._excluded_save_params(),
+            "_target_updaters",
+            "_statistic_sums",
+            "_statistic_counts",
+            "_first_bad_update",
+            "_bad_quantity",
+            "_layer_statistics",
+            "_divergence_labels",
+            "_divergence_codes",
+        ]
+
+    def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
+        """
+        Save the SB3 zip, after checking that training has not diverged.
+
+        :param path: Path of the zip
+        :param exclude: Names of parameters to leave out, as in SB3
+        :param include: Names of parameters to add, as in SB3
+        """
+        self.check_divergence()
+        super().save(path, exclude, include)
 
     def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
         """
@@ -163,7 +367,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         :return: The trained model
         """
         self.dataset  # noqa: B018 -- fails early with a clear message when there is no dataset
-        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+        super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+        self.check_divergence()
+        return self
 
     @classmethod
     def load(  # type: ignore[override]
@@ -201,17 +407,3 @@ def _dataset_env(buffer: OfflineReplayBuffer, env: GymEnv | str | None) -> GymEn
     if isinstance(env, str):
         return buffer.make_env() if env == buffer.env_id else buffer.transforms.wrap_env(make_env(env))
     return env
-
-
-class OfflineSAC(OfflineAlgorithm, SAC):
-    """
-    SB3's SAC trained purely offline. Arguments as :class:`SAC`, plus ``dataset``.
-
-    The offline loop calls SB3's ``train()`` one gradient step at a time, and SB3 counts
-    ``target_update_interval`` within a call, so targets are updated every step whatever its value;
-    ``RLADSAC(..., weight_fn="none")`` is the same algorithm with a global count (and faster).
-    """
-
-
-class OfflineTD3(OfflineAlgorithm, TD3):
-    """SB3's TD3 trained purely offline. Arguments as :class:`TD3`, plus ``dataset``."""

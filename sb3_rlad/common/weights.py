@@ -1,5 +1,5 @@
 """
-From anomaly scores to sample weights (DESIGN.md section 2).
+From anomaly scores to sample weights (the RLAD method page of the docs).
 
 A weight function ``f`` is non-negative and non-increasing. Scores are first calibrated with
 statistics of the detector's training scores (median ``m``, spread ``s``):

@@ -1,3 +1,3 @@
-from sb3_rlad.cql.cql import CQL, RLADCQL
+from sb3_rlad.cql.cql import CQL
 
-__all__ = ["CQL", "RLADCQL"]
+__all__ = ["CQL"]

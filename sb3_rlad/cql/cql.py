@@ -1,4 +1,4 @@
-"""Conservative Q-Learning, CQL(H) (Kumar et al. 2020) on SAC, with and without the RLAD weights."""
+"""Conservative Q-Learning, CQL(H) (Kumar et al. 2020) on SAC."""
 
 import math
 from typing import Any, TypeVar
@@ -10,10 +10,8 @@ from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 from sb3_rlad.common.distributions import SquashedGaussianActor, actor_log_prob
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.rlad import no_weighting, weighted_mean
-from sb3_rlad.rlad_sac import RLADSAC
+from sb3_rlad.sac import OfflineSAC
 
-SelfRLADCQL = TypeVar("SelfRLADCQL", bound="RLADCQL")
 SelfCQL = TypeVar("SelfCQL", bound="CQL")
 
 # The bound on the Lagrange multiplier alpha' of the authors' code and CORL
@@ -32,10 +30,10 @@ def data_log_prob(actor: SquashedGaussianActor, observations: th.Tensor, actions
     return distribution.log_prob(actions).reshape(-1, 1)
 
 
-class RLADCQL(RLADSAC):
+class CQL(OfflineSAC):
     """
     Conservative Q-Learning, the CQL(H) variant on SAC: "Conservative Q-Learning for Offline Reinforcement
-    Learning" (Kumar et al. 2020, https://arxiv.org/abs/2006.04779), with the RLAD anomaly-detection weights.
+    Learning" (Kumar et al. 2020, https://arxiv.org/abs/2006.04779), trained offline.
 
     The critic loss is SAC's Bellman loss plus the conservative term of each critic j,
     ``alpha_cql * mean_b[logsumexp_k(Q_j(s_b, a_k) - log mu(a_k)) - Q_j(s_b, a_b)]``: the log-sum-exp (temperature 1)
@@ -43,9 +41,6 @@ class RLADCQL(RLADSAC):
     s_b and as many of the policy at s'_b, all evaluated at s_b, each importance-weighted by its density (log pi
     for the policy's, detached). This is the authors' ``min_q_version=3`` (github.com/aviralkumar2907/CQL) as
     CORL's ``algorithms/offline/cql.py`` runs it (importance sampling on, no max-backup, no difference clipping).
-    The RLAD weights w(s', a'~pi(s')) multiply the per-sample Bellman error and the actor loss exactly as in
-    :class:`RLADSAC` (DESIGN.md section 1); the conservative regularizer stays unweighted (it acts on sampled
-    actions, not on the bootstrap). With ``weight_fn="none"`` this is :class:`CQL`.
 
     ``lagrange_threshold`` tau turns on the Lagrange variant: the coefficient becomes ``alpha' * alpha_cql`` with
     ``alpha' = clip(exp(log alpha'), 0, 1e6)`` learned by its own Adam (learning rate ``learning_rate``) on
@@ -75,23 +70,12 @@ class RLADCQL(RLADSAC):
     :param lagrange_threshold: Target tau of the gap for the Lagrange variant; None: fixed ``cql_alpha``
     :param backup_entropy: Subtract ``alpha log pi(a'|s')`` in the Bellman target (SAC's soft backup)
     :param bc_steps: Number of first gradient steps whose actor loss is behaviour cloning,
-        ``mean_b[w_b (alpha log pi(a~_b|s_b) - log pi(a_b|s_b))]``, instead of SAC's
+        ``mean_b[alpha log pi(a~_b|s_b) - log pi(a_b|s_b)]``, instead of SAC's
     :param learning_rate: Learning rate of the critic (and of alpha'); a constant or a schedule
     :param actor_learning_rate: Learning rate of the actor and of the entropy coefficient
     :param batch_size: Minibatch size
     :param tau: Soft update coefficient of the target networks
     :param gamma: Discount factor
-    :param detector: A detector name (fitted on the dataset at the start of ``learn()``), a fitted detector or the
-        path of its ``.pt`` file
-    :param detector_kwargs: Hyperparameters of a detector given by name
-    :param detector_fit_kwargs: ``fit()`` arguments of a detector given by name
-    :param weight_fn: ``"inverse"``, ``"sigmoid"``, ``"exp"``, ``"none"`` or a callable; None: the detector's
-        paper choice (1/x for Deep SVDD, sigmoid(-x) for DAGMM)
-    :param w_max: Upper bound on the weights (None: unbounded)
-    :param calibration: Score calibration: ``"auto"`` (the detector's), ``"ratio"``, ``"zscore"``, ``"none"``
-    :param actor_weighting: Actor-loss weights: ``"next"`` (the critic's), ``"current"`` (w(s, a~)) or ``"none"``
-    :param max_abs_q: Bound on |Q| beyond which training stops with a ``DivergenceError``
-    :param divergence_check_interval: Gradient steps between two divergence checks
     :param kwargs: SAC's other arguments (ent_coef, target_entropy, target_update_interval, policy_kwargs,
         seed, device, verbose, tensorboard_log, ...) and ``fused_optimizers``
     """
@@ -170,7 +154,7 @@ class RLADCQL(RLADSAC):
         self.logger.record("train/actor_learning_rate", actor_learning_rate)
         return dict.fromkeys(self._actor_optimizers(), actor_learning_rate)
 
-    # The gradient step: RLADSAC's, with CQL's target, critic loss and warm start
+    # The gradient step: SAC's, with CQL's target, critic loss and warm start
 
     def _target_q_values(
         self,
@@ -192,7 +176,7 @@ class RLADCQL(RLADSAC):
         weights: th.Tensor | None,
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """
-        The (weighted) Bellman loss plus ``1/2 sum_j coefficient * gap_j`` (unweighted); logs ``cql_gap`` (the gap
+        The Bellman loss (weighted by ``weights`` if any) plus ``1/2 sum_j coefficient * gap_j``; logs ``cql_gap`` (the gap
         averaged over the critics) and, with the Lagrange variant, ``alpha_prime`` and ``alpha_prime_loss``.
         """
         bellman_loss, logs = super()._critic_loss(data, current_q_values, target_q_values, weights)
@@ -260,12 +244,11 @@ class RLADCQL(RLADSAC):
         ent_coef: th.Tensor,
         weights: th.Tensor | None,
     ) -> th.Tensor:
-        """SAC's (weighted) actor loss, or behaviour cloning during the first ``bc_steps`` updates."""
+        """SAC's actor loss, or behaviour cloning during the first ``bc_steps`` updates."""
         if self._n_updates >= self.bc_steps:
             return super()._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
         log_prob_data = data_log_prob(self.actor, data.observations, data.actions)
-        actor_weights = self.actor_weights(weights, data.observations, actions_pi)
-        return weighted_mean(ent_coef * log_prob - log_prob_data, actor_weights)
+        return (ent_coef * log_prob - log_prob_data).mean()
 
     # Saving: alpha' and its optimizer go with the other torch parameters; the actor's schedule is rebuilt
 
@@ -277,34 +260,6 @@ class RLADCQL(RLADSAC):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "actor_lr_schedule", "log_alpha_prime", "alpha_prime_optimizer"]
-
-    def learn(
-        self: SelfRLADCQL,
-        total_timesteps: int,
-        callback: Any = None,
-        log_interval: int = 1000,
-        tb_log_name: str = "RLADCQL",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfRLADCQL:
-        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
-
-
-class CQL(RLADCQL):
-    """
-    Conservative Q-Learning, CQL(H) on SAC (Kumar et al. 2020, https://arxiv.org/abs/2006.04779), trained offline:
-    :class:`RLADCQL` without weighting (``weight_fn="none"``, no detector). See :class:`RLADCQL` for the losses,
-    the Lagrange variant and where each default comes from.
-
-    :param policy: The policy model to use (MlpPolicy, ...)
-    :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
-    :param kwargs: :class:`RLADCQL`'s arguments (dataset, cql_alpha, cql_n_actions, lagrange_threshold,
-        backup_entropy, bc_steps, learning_rate, actor_learning_rate, ...) and SAC's; ``weight_fn`` may only be ``"none"``
-    """
-
-    def __init__(self, policy: Any, env: Any = None, **kwargs: Any):
-        no_weighting(type(self).__name__, kwargs)
-        super().__init__(policy, env, **kwargs)
 
     def learn(
         self: SelfCQL,

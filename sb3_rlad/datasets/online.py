@@ -2,7 +2,6 @@
 
 import dataclasses
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +15,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_rlad.common.env_util import make_env
+from sb3_rlad.common.files import atomic_path, write_bytes
 from sb3_rlad.datasets.writing import seeded_rng
 
 LOG_FILE = "online_log.json"
@@ -147,9 +147,8 @@ class OnlineRun:
         step = model.num_timesteps
         _write_buffer(model.replay_buffer, self.work_dir / TRANSITIONS_FILE)  # type: ignore[arg-type]
         model_file = f"{CHECKPOINT_DIR}/step_{step:08d}.zip"
-        partial = self.work_dir / f"{CHECKPOINT_DIR}/step_{step:08d}.partial.zip"
-        model.save(partial)
-        os.replace(partial, self.work_dir / model_file)
+        with atomic_path(self.work_dir / model_file) as partial:
+            model.save(partial)
         self.checkpoints.append(Checkpoint(step, eval_return, eval_return_std, model_file))
         self._write_log()
         if self.verbose:
@@ -202,7 +201,7 @@ class OnlineRun:
 
     def _write_log(self) -> None:
         log = {"config": dataclasses.asdict(self.config), "checkpoints": [dataclasses.asdict(c) for c in self.checkpoints]}
-        _write_atomically(self.work_dir / LOG_FILE, json.dumps(log, indent=2).encode())
+        write_bytes(self.work_dir / LOG_FILE, json.dumps(log, indent=2).encode())
 
 
 class _CheckpointCallback(BaseCallback):
@@ -240,8 +239,7 @@ class _CheckpointCallback(BaseCallback):
 def _write_buffer(buffer: ReplayBuffer, path: Path) -> None:
     """Save the filled part of a single-env replay buffer as a compressed .npz (no pickle)."""
     n_stored = buffer.size()
-    partial = path.with_name(path.name + ".partial")
-    with open(partial, "wb") as file:
+    with atomic_path(path) as partial, open(partial, "wb") as file:
         np.savez_compressed(
             file,
             observations=buffer.observations[:n_stored, 0],
@@ -251,7 +249,6 @@ def _write_buffer(buffer: ReplayBuffer, path: Path) -> None:
             dones=buffer.dones[:n_stored, 0],
             timeouts=buffer.timeouts[:n_stored, 0],
         )
-    os.replace(partial, path)
 
 
 def _restore_buffer(buffer: ReplayBuffer, path: Path, n_steps: int) -> None:
@@ -269,10 +266,3 @@ def _restore_buffer(buffer: ReplayBuffer, path: Path, n_steps: int) -> None:
         buffer.dones[n_steps - 1, 0] = buffer.timeouts[n_steps - 1, 0] = 1.0
     buffer.pos = n_steps % buffer.buffer_size
     buffer.full = n_steps == buffer.buffer_size
-
-
-def _write_atomically(path: Path, content: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.name + ".partial")
-    partial.write_bytes(content)
-    os.replace(partial, path)

@@ -3,7 +3,6 @@
 import inspect
 import math
 import os
-import tempfile
 import time
 import warnings
 from abc import ABC, abstractmethod
@@ -16,6 +15,7 @@ import torch as th
 from stable_baselines3.common.utils import get_device
 from torch import nn
 
+from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.weights import Calibration, ScoreWeighting, WeightFunction
 from sb3_rlad.detectors.networks import ActionMixture, action_mixture, mixture_density_network
 
@@ -74,7 +74,7 @@ class BaseDetector(nn.Module, ABC):
     :param validation_fraction: Fraction of the data held out for early stopping (0 disables it)
     :param patience: Epochs without a validation improvement before training stops
     :param weight_decay: L2 penalty of the optimizer
-    :param action_features: ``"raw"``: the detector sees the standardized (s, a) pairs (DESIGN.md, the paper);
+    :param action_features: ``"raw"``: the detector sees the standardized (s, a) pairs (the paper's inputs);
         ``"residual"``: ``fit()`` first fits a Gaussian action model ``N(mu(s), diag sigma(s)^2)`` (an MLP
         with ``ACTION_MODEL_HIDDEN_SIZES``, maximum likelihood) and the detector sees ``(s, (a - mu(s)) / sigma(s))``
         instead, so an action that is typical on its own but not at its state lies far from the data
@@ -312,7 +312,8 @@ class BaseDetector(nn.Module, ABC):
             "fit_metadata": dict(self.fit_metadata),
             "state_dict": {key: value.cpu() for key, value in self.state_dict().items()},
         }
-        _atomic_torch_save(checkpoint, os.fspath(path))
+        with atomic_path(path) as partial:
+            th.save(checkpoint, partial)
 
     def load_checkpoint(self, checkpoint: dict[str, Any], device: th.device) -> None:
         """
@@ -619,18 +620,3 @@ def _progress(enabled: bool, total: int, description: str) -> Iterator[Any]:
         yield pbar
     finally:
         pbar.close()
-
-
-def _atomic_torch_save(obj: dict[str, Any], path: str) -> None:
-    """``torch.save`` to a temporary file in the destination folder, then rename it over ``path``."""
-    folder = os.path.dirname(os.path.abspath(path))
-    file_descriptor, tmp_path = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".pt")
-    try:
-        with os.fdopen(file_descriptor, "wb") as file:
-            th.save(obj, file)
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(tmp_path, path)
-    except BaseException:
-        os.unlink(tmp_path)
-        raise

@@ -42,7 +42,7 @@ def detection_auroc(
     seed: int = 0,
 ) -> dict[str, float]:
     """
-    AUROC (normal = the given pairs, positive = anomalous) against (DESIGN.md section 3):
+    AUROC (normal = the given pairs, positive = anomalous) against:
     ``"random"``: uniform random actions at the same states; ``"noisy"``: the same actions plus
     N(0, noise_std^2) noise, clipped to the bounds; ``"other"``: the pairs of ``other`` (another dataset).
 

@@ -79,7 +79,7 @@ class IQL(GaussianBC):
     :param actor_lr_schedule: ``"cosine"`` (the actor's learning rate decays to 0 over training) or ``"constant"``
     :param policy_kwargs: Arguments of the policy (``net_arch`` default ``[256, 256]``, log std settings, n_critics)
     :param kwargs: The offline algorithm's other arguments (seed, device, verbose, tensorboard_log,
-        max_abs_q, ...); ``weight_fn`` may only be ``"none"``
+        max_abs_q, ...)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": IQLPolicy}

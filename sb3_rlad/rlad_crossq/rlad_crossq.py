@@ -8,13 +8,14 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse
+from sb3_rlad.common.losses import frozen, weighted_ensemble_mse
 from sb3_rlad.common.target_update import TargetUpdater
+from sb3_rlad.rlad import RLADMixin
 
 SelfRLADCrossQ = TypeVar("SelfRLADCrossQ", bound="RLADCrossQ")
 
 
-class RLADCrossQ(RLADAlgorithm, CrossQ):
+class RLADCrossQ(RLADMixin, CrossQ):
     """
     CrossQ trained offline with anomaly-detection weights (RLAD).
 

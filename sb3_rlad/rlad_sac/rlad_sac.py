@@ -1,31 +1,23 @@
-from typing import Any, ClassVar, TypeVar
+from typing import Any, TypeVar
 
-import torch as th
-from stable_baselines3 import SAC
-from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import ReplayBufferSamples
-from stable_baselines3.sac.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-
-from sb3_rlad.common.distributions import actor_log_prob
-from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, gradient_descent
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_ensemble_mse
+from sb3_rlad.rlad import RLADMixin
+from sb3_rlad.sac import OfflineSAC
 
 SelfRLADSAC = TypeVar("SelfRLADSAC", bound="RLADSAC")
 
 
-class RLADSAC(RLADAlgorithm, SAC):
+class RLADSAC(RLADMixin, OfflineSAC):
     """
     Soft Actor-Critic trained offline with an anomaly detector's score (RLAD): loss weights, an actor penalty
-    and a target penalty (see :class:`~sb3_rlad.common.rlad.RLADAlgorithm`).
+    and a target penalty (see :class:`~sb3_rlad.rlad.RLADMixin`).
 
     Paper: "Mitigating overestimation in offline reinforcement learning with anomaly detection" (RLAD);
     SAC: https://arxiv.org/abs/1801.01290. Every gradient step draws a' ~ pi(s') for the target,
     scores (s', a') with the detector and weights the critic loss
     ``1/2 sum_j mean_b[w_b (Q_j(s_b, a_b) - y_b)^2]`` and the actor loss
     ``mean_b[w_b (alpha log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b))]``; the entropy coefficient and the
-    target networks are updated exactly as in SB3's SAC. With ``weight_fn="none"`` it is SB3's SAC
-    trained offline, parameter for parameter.
+    target networks are updated exactly as in SB3's SAC. With ``weight_fn="none"`` and no penalty it is
+    :class:`~sb3_rlad.sac.OfflineSAC`, parameter for parameter.
 
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, ...)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
@@ -44,183 +36,10 @@ class RLADSAC(RLADAlgorithm, SAC):
     :param target_penalty_clip: Upper bound c of the standardized score in the target penalty
     :param max_abs_q: Bound on |Q| beyond which training stops with a ``DivergenceError``
     :param divergence_check_interval: Gradient steps between two divergence checks
-    :param compile_update: Run the entropy-coefficient, critic and actor updates as one ``torch.compile``'d graph
-        (``torch.autograd.grad`` and Adam written with ``_foreach`` ops on the optimizers' own state; the batch
-        and the policy's Gaussian noise are drawn outside it, from the same random stream as the eager step).
-        About 1.5-2x faster on CPU, equal to the eager step within float rounding, saved and loaded the same;
-        the first ``train()`` compiles (tens of seconds). Needs Adam optimizers and no gSDE; overridden loss
-        hooks must be traceable (no optimizer steps or Python state inside them)
+    :param compile_update: Run the update as one ``torch.compile``'d graph (see :class:`~sb3_rlad.sac.OfflineSAC`)
     :param kwargs: SAC's arguments (learning_rate, batch_size, tau, gamma, ent_coef, target_update_interval,
         target_entropy, policy_kwargs, seed, device, verbose, tensorboard_log, ...)
     """
-
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
-        "MlpPolicy": MlpPolicy,
-        "CnnPolicy": CnnPolicy,
-        "MultiInputPolicy": MultiInputPolicy,
-    }
-
-    def __init__(self, policy: Any, env: Any = None, *, compile_update: bool = False, **kwargs: Any):
-        self.compile_update = compile_update
-        super().__init__(policy, env, **kwargs)
-        if compile_update and self.use_sde:
-            raise ValueError("compile_update=True does not support gSDE (use_sde=True)")
-
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        self._compiled_update = compile_step(self._functional_update) if self.compile_update else None
-        self._actor_adam = FunctionalAdam(self.actor.optimizer)
-        self._critic_adam = FunctionalAdam(self.critic.optimizer)
-        self._ent_coef_adam = None if self.ent_coef_optimizer is None else FunctionalAdam(self.ent_coef_optimizer)
-        self._adam_tensors: list[AdamTensors | None] = []
-
-    def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "_compiled_update",
-            "_actor_adam",
-            "_critic_adam",
-            "_ent_coef_adam",
-            "_adam_tensors",
-        ]
-
-    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        # The optimizers' tensors and learning rates (set by the schedule at the start of train()) for this call
-        self._adam_tensors = []
-        super().train(gradient_steps, batch_size)
-
-    def _gradient_step(self, data: ReplayBufferSamples) -> None:
-        if self._compiled_update is None:
-            self._eager_gradient_step(data)
-            return
-        if not self._adam_tensors:
-            adams = [self._actor_adam, self._critic_adam, self._ent_coef_adam]
-            self._adam_tensors = [None if adam is None else adam.tensors() for adam in adams]
-        # Drawn here in the eager step's order, so that the compiled graph uses the same random numbers
-        noise = th.empty_like(data.actions).normal_()
-        next_noise = th.empty_like(data.actions).normal_()
-        losses, q_values = self._compiled_update(data, noise, next_noise, *self._adam_tensors)
-        self._finish_update(losses, q_values)
-
-    def _functional_update(
-        self,
-        data: ReplayBufferSamples,
-        noise: th.Tensor,
-        next_noise: th.Tensor,
-        actor_adam: AdamTensors,
-        critic_adam: AdamTensors,
-        ent_coef_adam: AdamTensors | None,
-    ) -> tuple[dict[str, th.Tensor], th.Tensor]:
-        """The eager step's arithmetic with ``torch.autograd.grad`` and the functional Adam, for ``torch.compile``."""
-        actions_pi, log_prob = actor_log_prob(self.actor, data.observations, noise)
-        ent_coef = current_ent_coef(self)
-        losses: dict[str, th.Tensor] = {}
-        if ent_coef_adam is not None:
-            (log_ent_coef,) = ent_coef_adam.params
-            ent_coef_loss = -(log_ent_coef * (log_prob + float(self.target_entropy)).detach()).mean()
-            gradient_descent(ent_coef_loss, ent_coef_adam)
-            losses["ent_coef_loss"] = ent_coef_loss.detach()
-
-        with th.no_grad():
-            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
-            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
-            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef, target_penalty)
-
-        current_q_values = self.critic(data.observations, data.actions)
-        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
-        gradient_descent(critic_loss, critic_adam)
-        actor_loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
-        gradient_descent(actor_loss, actor_adam)
-        losses.update(critic_loss=critic_loss.detach(), actor_loss=actor_loss.detach(), ent_coef=ent_coef.mean())
-        losses.update(critic_logs)
-        return losses, th.cat(current_q_values, dim=1).detach()
-
-    def _finish_update(self, losses: dict[str, th.Tensor], q_values: th.Tensor) -> None:
-        """Update the targets on schedule, count the update and record its statistics."""
-        if self._n_updates % self.target_update_interval == 0:
-            self.update_targets()
-        self._n_updates += 1
-        self.record_update(losses, q_values)
-
-    def _eager_gradient_step(self, data: ReplayBufferSamples) -> None:
-        if self.use_sde:
-            self.actor.reset_noise()
-        actions_pi, log_prob = actor_log_prob(self.actor, data.observations)
-        ent_coef, losses = update_ent_coef(self, log_prob)
-
-        with th.no_grad():
-            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations)
-            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
-            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef, target_penalty)
-
-        current_q_values = self.critic(data.observations, data.actions)
-        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
-        self._critic_adam.descend(critic_loss)
-
-        with frozen(self.critic):
-            actor_loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
-            self._actor_adam.descend(actor_loss)
-        losses.update(critic_loss=critic_loss, actor_loss=actor_loss, ent_coef=ent_coef.mean(), **critic_logs)
-        self._finish_update(losses, th.cat(current_q_values, dim=1))
-
-    def _target_q_values(
-        self,
-        data: ReplayBufferSamples,
-        next_actions: th.Tensor,
-        next_log_prob: th.Tensor,
-        ent_coef: th.Tensor,
-        target_penalty: th.Tensor | None,
-    ) -> th.Tensor:
-        """
-        :param data: The batch
-        :param next_actions: a' ~ pi(s'), shape (batch, action_dim)
-        :param next_log_prob: log pi(a'|s'), shape (batch, 1)
-        :param ent_coef: The entropy coefficient of this update
-        :param target_penalty: ``beta clip(z(s', a'), 0, c)`` of shape (batch, 1), or None
-        :return: The soft Bellman target ``r + gamma (1 - d) (min_j Qtarget_j(s', a') - alpha log pi(a'|s') - penalty)``
-        """
-        next_q_values, _ = th.min(th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
-        next_q_values = next_q_values - ent_coef * next_log_prob
-        if target_penalty is not None:
-            next_q_values = next_q_values - target_penalty
-        return data.rewards + (1 - data.dones) * self.gamma * next_q_values
-
-    def _critic_loss(
-        self,
-        data: ReplayBufferSamples,
-        current_q_values: tuple[th.Tensor, ...],
-        target_q_values: th.Tensor,
-        weights: th.Tensor | None,
-    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """
-        :param data: The batch
-        :param current_q_values: Every critic's Q(s, a) of the batch, each of shape (batch, 1)
-        :param target_q_values: The Bellman targets, shape (batch, 1)
-        :param weights: The bootstrap weights w(s', a'), or None
-        :return: The critic loss ``1/2 sum_j mean_b[w_b (Q_j(s_b, a_b) - y_b)^2]`` and extra statistics to log (none)
-        """
-        critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)
-        return critic_loss, {}
-
-    def _actor_loss(
-        self,
-        data: ReplayBufferSamples,
-        actions_pi: th.Tensor,
-        log_prob: th.Tensor,
-        ent_coef: th.Tensor,
-        weights: th.Tensor | None,
-    ) -> th.Tensor:
-        """
-        :param data: The batch
-        :param actions_pi: a~ ~ pi(s), reparametrized, shape (batch, action_dim)
-        :param log_prob: log pi(a~|s), shape (batch, 1)
-        :param ent_coef: The entropy coefficient of this update
-        :param weights: The bootstrap weights w(s', a'), or None
-        :return: The actor loss ``mean_b[w_b (alpha log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b))]`` (critic frozen), with
-            the actor penalty if any (:meth:`actor_objective`)
-        """
-        min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
-        return self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
 
     def learn(
         self: SelfRLADSAC,

@@ -8,7 +8,8 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import update_ent_coef
-from sb3_rlad.common.rlad import RLADAlgorithm, frozen, weighted_mean
+from sb3_rlad.common.losses import frozen, weighted_mean
+from sb3_rlad.rlad import RLADMixin
 
 SelfRLADTQC = TypeVar("SelfRLADTQC", bound="RLADTQC")
 
@@ -31,7 +32,7 @@ def quantile_huber_losses(current_quantiles: th.Tensor, target_quantiles: th.Ten
     return th.abs(cum_prob - (pairwise_delta.detach() < 0).float()) * huber_loss
 
 
-class RLADTQC(RLADAlgorithm, TQC):
+class RLADTQC(RLADMixin, TQC):
     """
     Truncated Quantile Critics (TQC) trained offline with anomaly-detection weights (RLAD).
 

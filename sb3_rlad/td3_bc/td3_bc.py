@@ -8,19 +8,18 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.rlad import frozen, no_weighting
-from sb3_rlad.rlad_td3 import RLADTD3
+from sb3_rlad.td3 import OfflineTD3
 
 SelfTD3BC = TypeVar("SelfTD3BC", bound="TD3BC")
 
 
-class TD3BC(RLADTD3):
+class TD3BC(OfflineTD3):
     """
     TD3+BC: "A Minimalist Approach to Offline Reinforcement Learning" (Fujimoto & Gu 2021,
     https://arxiv.org/abs/2106.06860).
 
     TD3 trained offline (the critic update, target policy smoothing, delayed actor and target updates are
-    :class:`RLADTD3`'s with ``weight_fn="none"``, i.e. SB3's TD3), with the actor loss
+    :class:`~sb3_rlad.td3.OfflineTD3`'s, i.e. SB3's TD3), with the actor loss
     ``-lambda * mean_b Q_1(s_b, pi(s_b)) + mean_b (pi(s_b) - a_b)^2``, ``lambda = alpha / mean_b |Q_1(s_b, pi(s_b))|``
     (detached). The squared error is ``F.mse_loss``, the mean over the batch and the action dimensions, as in
     the authors' code (github.com/sfujim/TD3_BC; the paper's formula sums the dimensions).
@@ -37,7 +36,7 @@ class TD3BC(RLADTD3):
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param dataset: An ``OfflineReplayBuffer`` (normalized observations: see above) or Minari dataset id(s)
     :param alpha: The BC trade-off alpha (large: TD3, towards 0: behaviour cloning)
-    :param kwargs: TD3's other arguments (seed, device, verbose, tensorboard_log, ...); ``weight_fn`` may only be ``"none"``
+    :param kwargs: TD3's other arguments (seed, device, verbose, tensorboard_log, ...)
     """
 
     def __init__(
@@ -57,7 +56,6 @@ class TD3BC(RLADTD3):
         policy_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
-        no_weighting(type(self).__name__, kwargs)
         if dataset is not None and not isinstance(dataset, OfflineReplayBuffer):
             dataset = OfflineReplayBuffer.from_minari(dataset, kwargs.get("device", "auto"), normalize_observations=True)
         self.alpha = alpha
@@ -76,18 +74,12 @@ class TD3BC(RLADTD3):
             **kwargs,
         )
 
-    def _actor_step(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
-        """The delayed actor update on TD3+BC's loss (no weights: ``weight_fn="none"``); return it."""
-        observations = data.observations
-        actions_pi = self.actor(observations)
-        with frozen(self.critic):
-            q1_pi = self.critic.q1_forward(observations, actions_pi)
-            lmbda = self.alpha / q1_pi.abs().mean().detach()
-            actor_loss = -lmbda * q1_pi.mean() + F.mse_loss(actions_pi, data.actions)
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-        self.actor.optimizer.step()
-        return actor_loss
+    def _actor_loss(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
+        """:return: TD3+BC's actor loss on the batch (``weights`` is None: TD3+BC has none)"""
+        actions_pi = self.actor(data.observations)
+        q1_pi = self.critic.q1_forward(data.observations, actions_pi)
+        lmbda = self.alpha / q1_pi.abs().mean().detach()
+        return -lmbda * q1_pi.mean() + F.mse_loss(actions_pi, data.actions)
 
     def learn(
         self: SelfTD3BC,

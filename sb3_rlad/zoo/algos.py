@@ -1,14 +1,18 @@
 """The algorithms the command-line tools know, by the name used in ``--algo`` and in ``zoo_configs/<name>.yml``."""
 
 from sb3_rlad.bc import BC, GaussianBC
-from sb3_rlad.bear import BEAR, RLADBEAR
-from sb3_rlad.common.offline import OfflineAlgorithm, OfflineSAC, OfflineTD3
-from sb3_rlad.cql import CQL, RLADCQL
+from sb3_rlad.bear import BEAR
+from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.cql import CQL
 from sb3_rlad.iql import IQL
+from sb3_rlad.rlad_bear import RLADBEAR
+from sb3_rlad.rlad_cql import RLADCQL
 from sb3_rlad.rlad_crossq import RLADCrossQ
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
 from sb3_rlad.rlad_tqc import RLADTQC
+from sb3_rlad.sac import OfflineSAC
+from sb3_rlad.td3 import OfflineTD3
 from sb3_rlad.td3_bc import TD3BC
 
 # A new offline algorithm joins the CLIs with one line here and a zoo_configs/<name>.yml file.

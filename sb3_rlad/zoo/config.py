@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 from torch import nn
 
+from sb3_rlad.common.files import write_text
 from sb3_rlad.common.offline import ONLINE_ONLY_KWARGS
 from sb3_rlad.zoo.algos import ALGOS
 
@@ -276,13 +277,6 @@ def dataset_ids(hyperparams: dict[str, Any]) -> list[str]:
     """
     dataset = hyperparams["dataset"]
     return [dataset] if isinstance(dataset, str) else list(dataset)
-
-
-def write_text(path: Path, text: str) -> None:
-    """Write a file atomically: a temporary file beside it, renamed over ``path``."""
-    tmp_path = path.with_name(f".tmp-{path.name}")
-    tmp_path.write_text(text)
-    tmp_path.replace(path)
 
 
 def save_yaml(path: Path, data: dict[str, Any] | Sequence[Any]) -> None:

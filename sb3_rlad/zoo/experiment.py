@@ -16,7 +16,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 from sb3_rlad.common.callbacks import OfflineEvalCallback
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.rlad import RLADAlgorithm
+from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import ConfigError, dataset_ids, load_yaml, model_kwargs, resolve_hyperparams, save_yaml
 from sb3_rlad.zoo.runs import (
@@ -60,7 +60,7 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
         overrides["n_timesteps"] = args.n_timesteps
     if args.dataset:
         overrides["dataset"] = args.dataset[0] if len(args.dataset) == 1 else list(args.dataset)
-    is_rlad = issubclass(ALGOS[args.algo], RLADAlgorithm)
+    is_rlad = issubclass(ALGOS[args.algo], RLADMixin)
     if (args.detector is not None or args.detector_epochs is not None) and not is_rlad:
         raise ConfigError(f"--detector and --detector-epochs apply to the RLAD algorithms only, not to {args.algo}")
     if args.detector is not None:

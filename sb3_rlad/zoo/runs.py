@@ -17,7 +17,8 @@ from typing import Any
 import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_rlad.common.rlad import detector_path
+from sb3_rlad.common.files import atomic_path
+from sb3_rlad.rlad import detector_path
 from sb3_rlad.zoo.config import load_yaml, plain_data
 
 PARTIAL_SUFFIX = ".partial"
@@ -181,8 +182,7 @@ def save_model(model: BaseAlgorithm, path: Path) -> None:
     :param model: The model
     :param path: The ``.zip`` path
     """
-    tmp_path = path.with_name(f".tmp-{path.name}")
-    model.save(tmp_path)
-    if detector_path(tmp_path).exists():
-        os.replace(detector_path(tmp_path), detector_path(path))
-    os.replace(tmp_path, path)
+    with atomic_path(path) as partial:
+        model.save(partial)
+        if detector_path(partial).exists():
+            os.replace(detector_path(partial), detector_path(path))

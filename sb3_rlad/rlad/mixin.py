@@ -1,32 +1,23 @@
-"""The RLAD weighting, shared by every RLAD algorithm: detector, score -> weight map, logs, divergence guard."""
+"""RLAD: an anomaly detector's score keeps an offline learner near its data, as loss weights and penalties."""
 
 import math
 import os
-from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
 import torch as th
-import torch.nn.functional as F
-from stable_baselines3.common.type_aliases import ReplayBufferSamples
-from torch import nn
 
+from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.offline import OfflineAlgorithm
-from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.common.weights import WeightFunction, weight_statistics
 from sb3_rlad.detectors import BaseDetector, load_detector, make_detector
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
 
 ActorWeighting = Literal["next", "current", "none"]
-SelfRLADAlgorithm = TypeVar("SelfRLADAlgorithm", bound="RLADAlgorithm")
+SelfRLADMixin = TypeVar("SelfRLADMixin", bound="RLADMixin")
 
 # Lower bound on the batch mean |Q| that divides the actor objective under an actor penalty
 MIN_Q_SCALE = 1e-3
-
-
-class DivergenceError(RuntimeError):
-    """Training produced a non-finite loss or Q-values beyond the configured bound."""
 
 
 def detector_path(model_path: str | os.PathLike) -> Path:
@@ -38,68 +29,7 @@ def detector_path(model_path: str | os.PathLike) -> Path:
     return path.with_name(path.name.removesuffix(".zip") + ".detector.pt")
 
 
-@contextmanager
-def frozen(module: nn.Module) -> Iterator[None]:
-    """
-    Compute no weight gradients for ``module`` inside the block; gradients still flow through its inputs
-    (the actor loss needs the critic's input gradients only).
-
-    :param module: The network to freeze
-    """
-    module.requires_grad_(False)
-    try:
-        yield
-    finally:
-        module.requires_grad_(True)
-
-
-def weighted_mse(prediction: th.Tensor, target: th.Tensor, weights: th.Tensor | None) -> th.Tensor:
-    """
-    ``mean_b[w_b (prediction_b - target_b)^2]``: the weight multiplies the squared error once (DESIGN.md 1.4).
-
-    :param prediction: Shape (batch, 1)
-    :param target: Shape (batch, 1)
-    :param weights: Shape (batch, 1), or None for the plain mean squared error
-    :return: The loss
-    """
-    if weights is None:
-        return F.mse_loss(prediction, target)
-    return (weights * (prediction - target) ** 2).mean()
-
-
-def weighted_ensemble_mse(predictions: Iterable[th.Tensor], target: th.Tensor, weights: th.Tensor | None) -> th.Tensor:
-    """
-    :param predictions: Each critic's Q-values, shape (batch, 1) each (or one (n_critics, batch, 1) tensor)
-    :param target: Shape (batch, 1)
-    :param weights: Shape (batch, 1), or None for the plain mean squared errors
-    :return: ``sum_j weighted_mse(predictions_j, target, weights)``, the critic ensemble's loss
-    """
-    loss = sum(weighted_mse(prediction, target, weights) for prediction in predictions)
-    assert isinstance(loss, th.Tensor)
-    return loss
-
-
-def weighted_mean(values: th.Tensor, weights: th.Tensor | None) -> th.Tensor:
-    """
-    :param values: Per-sample losses, shape (batch, 1), or (batch, ...) with several terms per sample
-        (the mean over all of them, as TQC's quantile loss)
-    :param weights: Shape (batch, 1), or None for the plain mean
-    :return: ``mean_b[w_b values_b]`` (each sample's terms weighted by its weight)
-    """
-    if weights is None:
-        return values.mean()
-    return (weights.reshape(-1, *([1] * (values.ndim - 1))) * values).mean()
-
-
-def no_weighting(algorithm: str, kwargs: dict[str, Any]) -> None:
-    """Force ``weight_fn="none"`` (no detector) in ``kwargs``; refuse any other weighting."""
-    weight_fn = kwargs.get("weight_fn")
-    if weight_fn not in (None, "none"):
-        raise ValueError(f"{algorithm} has no RLAD weighting: weight_fn must be 'none', got {weight_fn!r}")
-    kwargs["weight_fn"] = "none"
-
-
-class RLADAlgorithm(OfflineAlgorithm):
+class RLADMixin(OfflineAlgorithm):
     """
     Mixin of the RLAD algorithms: an offline algorithm that keeps its learner near the data with the score
     ``u(s, a)`` of an anomaly detector, in three ways that combine:
@@ -121,10 +51,10 @@ class RLADAlgorithm(OfflineAlgorithm):
     gradient keeps pulling far-off actions back. With ``actor_penalty = target_penalty = 0`` (the default) the
     update is the paper's, bit for bit.
 
-    Put it first in the bases (``class RLADSAC(RLADAlgorithm, SAC)``); the host's ``train()`` is
-    rewritten to call :meth:`bootstrap_terms` and :meth:`actor_objective`, and to log with
-    :meth:`record_update`. A detector given by name is fitted on the dataset before the first update.
-    ``save()`` writes the detector next to the zip (``model.detector.pt``), never into it.
+    Put it first in the bases of an offline algorithm (``class RLADSAC(RLADMixin, OfflineSAC)``): the host's
+    update calls :meth:`bootstrap_terms` and :meth:`actor_objective`, which this mixin fills in. A detector
+    given by name is fitted on the dataset before the first update. ``save()`` writes the detector next to the
+    zip (``model.detector.pt``), never into it.
 
     :param detector: A registered detector name (fitted on the dataset at the start of ``learn()``),
         a fitted detector, or the path of a ``.pt`` detector file
@@ -141,21 +71,8 @@ class RLADAlgorithm(OfflineAlgorithm):
         differentiable (``detector.differentiable``)
     :param target_penalty: beta >= 0 of the target penalty (0: none)
     :param target_penalty_clip: Upper bound c > 0 of the standardized score in the target penalty
-    :param max_abs_q: Training stops with a :class:`DivergenceError` when a Q-value exceeds this in magnitude
-    :param divergence_check_interval: Gradient steps between two divergence checks (each is one host sync);
-        the error names the first bad step, and ``save()`` always checks first
-    :param fused_optimizers: Run the optimizers' updates as PyTorch's fused kernels (Adam: the same update,
-        2.5x faster on CPU, equal to the loop implementation within float rounding); False keeps SB3's
-        default implementation, bit for bit
+    :param kwargs: The host algorithm's arguments
     """
-
-    # Set by the host algorithm's _setup_model() (SAC, TD3, TQC, CrossQ)
-    critic: Any
-    critic_target: Any
-    batch_norm_stats: list[th.Tensor]
-    batch_norm_stats_target: list[th.Tensor]
-    # The detector's statistics of the current update, logged by record_update()
-    _rlad_statistics: dict[str, th.Tensor]
 
     def __init__(
         self,
@@ -172,9 +89,6 @@ class RLADAlgorithm(OfflineAlgorithm):
         actor_penalty: float = 0.0,
         target_penalty: float = 0.0,
         target_penalty_clip: float = 10.0,
-        max_abs_q: float = 1e6,
-        divergence_check_interval: int = 100,
-        fused_optimizers: bool = True,
         **kwargs: Any,
     ):
         if actor_weighting not in ("next", "current", "none"):
@@ -187,9 +101,6 @@ class RLADAlgorithm(OfflineAlgorithm):
         self.w_max = w_max
         self.calibration = calibration
         self.actor_weighting = actor_weighting
-        self.max_abs_q = max_abs_q
-        self.divergence_check_interval = divergence_check_interval
-        self.fused_optimizers = fused_optimizers
         self.detector_name = detector if isinstance(detector, str) and not _is_file(detector) else None
         self.detector_kwargs = detector_kwargs or {}
         self.detector_fit_kwargs = detector_fit_kwargs or {}
@@ -220,10 +131,6 @@ class RLADAlgorithm(OfflineAlgorithm):
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        self._target_updaters = self._make_target_updaters()
-        if self.fused_optimizers:
-            self._fuse_optimizers()
-        self._reset_update_statistics()
         if self._pending_detector is not None:
             self.set_detector(self._pending_detector)
             self._pending_detector = None
@@ -281,40 +188,9 @@ class RLADAlgorithm(OfflineAlgorithm):
         self._ensure_detector()
         return super()._setup_learn(*args, **kwargs)
 
-    # The training loop
-
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self._ensure_detector()
-        self.policy.set_training_mode(True)
-        self._update_learning_rate(self._optimizers())
-        for _ in range(gradient_steps):
-            self._gradient_step(self.dataset.sample(batch_size))
-
-    def _optimizers(self) -> list[th.optim.Optimizer]:
-        """:return: The optimizers whose learning rate follows the schedule: actor, critic, entropy coefficient"""
-        optimizers = [self.actor.optimizer, self.critic.optimizer]
-        ent_coef_optimizer = getattr(self, "ent_coef_optimizer", None)
-        return optimizers if ent_coef_optimizer is None else [*optimizers, ent_coef_optimizer]
-
-    def _fuse_optimizers(self) -> None:
-        """Switch the optimizers that have a fused implementation to it, before their first step."""
-        for optimizer in self._optimizers():
-            if "fused" in optimizer.defaults:
-                for group in optimizer.param_groups:
-                    group["fused"], group["foreach"] = True, False
-
-    def _gradient_step(self, data: ReplayBufferSamples) -> None:
-        """One update of the host algorithm on a batch, with the RLAD weights."""
-        raise NotImplementedError
-
-    def _make_target_updaters(self) -> list[TargetUpdater]:
-        """:return: The soft updates of the target networks (by default the critic's, as in the SAC family)"""
-        return [TargetUpdater(self.critic, self.critic_target, self.batch_norm_stats, self.batch_norm_stats_target)]
-
-    def update_targets(self) -> None:
-        """Soft-update every target network with ``tau``."""
-        for updater in self._target_updaters:
-            updater.update(self.tau)
+        super().train(gradient_steps, batch_size)
 
     # Weights and penalties used by train()
 
@@ -336,6 +212,7 @@ class RLADAlgorithm(OfflineAlgorithm):
         :return: Detached weights w(s', a') and target penalties ``beta clip(z(s', a'), 0, c)``, each of shape
             (batch, 1), or None for a term that is off
         """
+        self._layer_statistics = {}
         if not (self.weights_losses or self.target_penalty > 0):
             return None, None
         assert self.detector is not None, "train() needs a fitted detector: call learn() or fit_detector() first"
@@ -350,7 +227,7 @@ class RLADAlgorithm(OfflineAlgorithm):
             penalty = self.target_penalty * self.standardized_scores(scores).clamp(0.0, self.target_penalty_clip)
             statistics["penalty_target"] = penalty.mean()
             penalty = penalty.unsqueeze(1)
-        self._rlad_statistics = statistics
+        self._layer_statistics = {f"rlad/{name}": value for name, value in statistics.items()}
         return weights, penalty
 
     def bootstrap_weights(self, next_observations: th.Tensor, next_actions: th.Tensor) -> th.Tensor | None:
@@ -402,7 +279,11 @@ class RLADAlgorithm(OfflineAlgorithm):
         assert self.detector is not None, "train() needs a fitted detector: call learn() or fit_detector() first"
         q_scale = q_values.detach().abs().mean().clamp_min(MIN_Q_SCALE)
         penalty = self.standardized_scores(self.detector.differentiable_score(observations, actions_pi)).mean()
-        self._rlad_statistics = {**self._rlad_statistics, "penalty_actor_z": penalty.detach(), "actor_q_scale": q_scale}
+        self._layer_statistics = {
+            **self._layer_statistics,
+            "rlad/penalty_actor_z": penalty.detach(),
+            "rlad/actor_q_scale": q_scale,
+        }
         return loss / q_scale + self.actor_penalty * penalty
 
     def sample_weights(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
@@ -415,77 +296,6 @@ class RLADAlgorithm(OfflineAlgorithm):
             raise ValueError(f"This {type(self).__name__} has no detector: fit one (learn() or fit_detector()) or load one")
         return self._weighting(self.detector.score(observations, actions))
 
-    # Logging and the divergence guard, without a host sync per update
-
-    def _reset_update_statistics(self) -> None:
-        self._statistic_sums: dict[str, th.Tensor] = {}
-        self._statistic_counts: dict[str, int] = {}
-        self._first_bad_update = th.full((), -1, dtype=th.long, device=self.device)
-        self._bad_quantity = th.zeros((), dtype=th.long, device=self.device)
-        self._rlad_statistics = {}
-        # Divergence code 1 + i names label i; the codes of an update's checks, by its loss names
-        self._divergence_labels: list[str] = []
-        self._divergence_codes: dict[tuple[str, ...], th.Tensor] = {}
-
-    def record_update(self, losses: dict[str, th.Tensor], q_values: th.Tensor | None) -> None:
-        """
-        Accumulate one update's statistics (logged at the next ``dump_logs()``) and watch for divergence.
-        Called once per gradient step, after ``_n_updates`` counts it. A loss that only some updates
-        have (a delayed actor update) is averaged over those updates.
-
-        :param losses: 0-d loss tensors by name (``critic_loss``, ``actor_loss``, ...)
-        :param q_values: The critic's Q-values of the batch's (s, a); None for an algorithm without a critic
-            (BC): no ``mean_q`` and no Q bound check
-        """
-        q_statistics = {} if q_values is None else {"mean_q": q_values.mean()}
-        statistics = {**losses, **q_statistics, **self._rlad_statistics}
-        detached = {name: value.detach() for name, value in statistics.items()}
-        for name, value in detached.items():
-            self._statistic_sums[name] = self._statistic_sums.get(name, 0.0) + value
-            self._statistic_counts[name] = self._statistic_counts.get(name, 0) + 1
-        checks = [~th.isfinite(detached[name]) for name in losses]
-        if q_values is not None:
-            checks.append(q_values.detach().abs().max() > self.max_abs_q)
-        bad = th.stack(checks)
-        # The codes list the Q check last, so they line up with the checks with or without it.
-        quantity = th.where(bad.any(), self._divergence_codes_of(tuple(losses))[bad.int().argmax()], 0)
-        is_first = (self._first_bad_update < 0) & (quantity > 0)
-        self._first_bad_update = th.where(is_first, self._n_updates, self._first_bad_update)
-        self._bad_quantity = th.where(is_first, quantity, self._bad_quantity)
-        if self._n_updates % self.divergence_check_interval == 0:
-            self.check_divergence()
-
-    def _divergence_codes_of(self, loss_names: tuple[str, ...]) -> th.Tensor:
-        """
-        :param loss_names: The losses of an update
-        :return: The divergence codes of its checks: each loss is finite, then |Q| is within max_abs_q
-        """
-        codes = self._divergence_codes.get(loss_names)
-        if codes is None:
-            labels = [f"{name} is not finite" for name in loss_names]
-            labels.append(f"a Q-value exceeds max_abs_q={self.max_abs_q:g} in magnitude")
-            self._divergence_labels.extend(label for label in labels if label not in self._divergence_labels)
-            codes = th.tensor([1 + self._divergence_labels.index(label) for label in labels], device=self.device)
-            self._divergence_codes[loss_names] = codes
-        return codes
-
-    def check_divergence(self) -> None:
-        """Raise a :class:`DivergenceError` naming the update and the quantity if training diverged."""
-        first_bad = int(self._first_bad_update)
-        if first_bad >= 0:
-            raise DivergenceError(
-                f"{type(self).__name__} diverged at gradient step {first_bad}: "
-                f"{self._divergence_labels[int(self._bad_quantity) - 1]}; the last saved checkpoint is the last good model"
-            )
-
-    def dump_logs(self) -> None:
-        for name, total in self._statistic_sums.items():
-            prefix = "rlad" if name.startswith(("weight", "score", "penalty")) else "train"
-            self.logger.record(f"{prefix}/{name}", float(total) / self._statistic_counts[name])
-        self._statistic_sums = {}
-        self._statistic_counts = {}
-        super().dump_logs()
-
     # Saving
 
     def _excluded_save_params(self) -> list[str]:
@@ -493,15 +303,9 @@ class RLADAlgorithm(OfflineAlgorithm):
             *super()._excluded_save_params(),
             "detector",
             "_pending_detector",
-            "_target_updaters",
             "_weighting",
-            "_statistic_sums",
-            "_statistic_counts",
-            "_first_bad_update",
-            "_bad_quantity",
-            "_rlad_statistics",
-            "_divergence_labels",
-            "_divergence_codes",
+            "_score_median",
+            "_score_scale",
         ]
         return excluded + (["weight_fn"] if callable(self.weight_fn) else [])
 
@@ -515,14 +319,13 @@ class RLADAlgorithm(OfflineAlgorithm):
         """
         if not isinstance(path, str | os.PathLike):
             raise TypeError(f"{type(self).__name__}.save() needs a file path, got {type(path).__name__}")
-        self.check_divergence()
         super().save(Path(path), exclude, include)
         if self.detector is not None:
             self.detector.save(detector_path(path))
 
     @classmethod
     def load(  # type: ignore[override]
-        cls: type[SelfRLADAlgorithm],
+        cls: type[SelfRLADMixin],
         path: Any,
         env: Any = None,
         device: Any = "auto",
@@ -530,7 +333,7 @@ class RLADAlgorithm(OfflineAlgorithm):
         dataset: Any = None,
         detector: BaseDetector | str | os.PathLike | None = None,
         **kwargs: Any,
-    ) -> SelfRLADAlgorithm:
+    ) -> SelfRLADMixin:
         """
         Load a model and its detector (``detector=`` or the ``.detector.pt`` file next to the zip).
 

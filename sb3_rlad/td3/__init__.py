@@ -1,0 +1,3 @@
+from sb3_rlad.td3.td3 import OfflineTD3
+
+__all__ = ["OfflineTD3"]

@@ -1,0 +1,143 @@
+from typing import Any, ClassVar, TypeVar
+
+import torch as th
+from stable_baselines3 import TD3
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.td3.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+
+from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, descend
+from sb3_rlad.common.losses import weighted_ensemble_mse
+from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.target_update import TargetUpdater
+
+SelfOfflineTD3 = TypeVar("SelfOfflineTD3", bound="OfflineTD3")
+Optimizer = FunctionalAdam | AdamTensors
+
+
+class OfflineTD3(OfflineAlgorithm, TD3):
+    """
+    Twin Delayed DDPG (https://arxiv.org/abs/1802.09477) trained purely offline: SB3's TD3 update on batches of
+    the dataset, parameter for parameter (with ``fused_optimizers=False``, bit for bit).
+
+    The update is written once, in :meth:`_update`, with the actor loss as a hook (:meth:`_actor_loss`, which
+    TD3+BC changes); ``compile_update=True`` runs that same function compiled.
+
+    :param policy: The policy model to use (MlpPolicy, CnnPolicy, ...)
+    :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
+    :param dataset: An ``OfflineReplayBuffer`` or Minari dataset id(s)
+    :param compile_update: Run the critic and the delayed actor updates as ``torch.compile``'d graphs (one with
+        the actor update, one without; the target policy noise is drawn outside them, from the same random stream
+        as the eager step), equal to the eager step within float rounding; the first ``train()`` compiles.
+        Needs Adam optimizers
+    :param kwargs: TD3's arguments (learning_rate, batch_size, tau, gamma, policy_delay, target_policy_noise,
+        target_noise_clip, policy_kwargs, seed, device, verbose, tensorboard_log, ...) and ``OfflineAlgorithm``'s
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
+
+    def __init__(self, policy: Any, env: Any = None, *, compile_update: bool = False, **kwargs: Any):
+        self.compile_update = compile_update
+        super().__init__(policy, env, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._compiled_update = compile_step(self._update) if self.compile_update else None
+        self._actor_adam = FunctionalAdam(self.actor.optimizer)
+        self._critic_adam = FunctionalAdam(self.critic.optimizer)
+        self._adam_tensors: list[AdamTensors] = []
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_compiled_update", "_actor_adam", "_critic_adam", "_adam_tensors"]
+
+    def _make_target_updaters(self) -> list[TargetUpdater]:
+        return [
+            TargetUpdater(self.critic, self.critic_target, self.critic_batch_norm_stats, self.critic_batch_norm_stats_target),
+            TargetUpdater(self.actor, self.actor_target, self.actor_batch_norm_stats, self.actor_batch_norm_stats_target),
+        ]
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self._adam_tensors = []
+        super().train(gradient_steps, batch_size)
+
+    def _gradient_step(self, data: ReplayBufferSamples) -> None:
+        # TD3 counts the update first: the delayed updates happen when the count is a multiple of policy_delay.
+        self._n_updates += 1
+        update_actor = self._n_updates % self.policy_delay == 0
+        if self._compiled_update is None:
+            losses, q_values = self._update(data, None, update_actor, self._actor_adam, self._critic_adam)
+        else:
+            if not self._adam_tensors:
+                self._adam_tensors = [self._actor_adam.tensors(), self._critic_adam.tensors()]
+            noise = data.actions.clone().normal_(0, self.target_policy_noise)
+            losses, q_values = self._compiled_update(data, noise, update_actor, *self._adam_tensors)
+        if update_actor:
+            self.update_targets()
+        self.record_update(losses, q_values)
+
+    def _update(
+        self,
+        data: ReplayBufferSamples,
+        noise: th.Tensor | None,
+        update_actor: bool,
+        actor_optimizer: Optimizer,
+        critic_optimizer: Optimizer,
+    ) -> tuple[dict[str, th.Tensor], th.Tensor]:
+        """
+        The critic update of one batch and, every ``policy_delay`` updates, the actor's (SB3's ``TD3.train()``).
+
+        :param data: The batch
+        :param noise: The target policy noise N(0, target_policy_noise) before clipping (None: drawn here)
+        :param update_actor: Whether this update includes the delayed actor update
+        :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
+        :param critic_optimizer: The critic's optimizer
+        :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
+        """
+        with th.no_grad():
+            # Target policy smoothing: the action the target bootstraps from
+            if noise is None:
+                noise = data.actions.clone().normal_(0, self.target_policy_noise)
+            noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
+            next_actions = (self.actor_target(data.next_observations) + noise).clamp(-1, 1)
+            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            next_q_values, _ = th.min(
+                th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True
+            )
+            if target_penalty is not None:
+                next_q_values = next_q_values - target_penalty
+            target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_q_values
+
+        current_q_values = self.critic(data.observations, data.actions)
+        critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, weights)
+        descend(critic_loss, critic_optimizer)
+        losses = {"critic_loss": critic_loss.detach()}
+        if update_actor:
+            actor_loss = self._actor_loss(data, weights)
+            descend(actor_loss, actor_optimizer)
+            losses["actor_loss"] = actor_loss.detach()
+        return losses, th.cat(current_q_values, dim=1).detach()
+
+    def _actor_loss(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
+        """
+        :param data: The batch
+        :param weights: The per-sample weights of the critic loss, or None
+        :return: The actor loss on ``-Q_1(s_b, pi(s_b))`` (:meth:`actor_objective`)
+        """
+        actions_pi = self.actor(data.observations)
+        q1_pi = self.critic.q1_forward(data.observations, actions_pi)
+        return self.actor_objective(-q1_pi, q1_pi, data.observations, actions_pi, weights)
+
+    def learn(
+        self: SelfOfflineTD3,
+        total_timesteps: int,
+        callback: Any = None,
+        log_interval: int = 1000,
+        tb_log_name: str = "TD3",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfOfflineTD3:
+        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
