@@ -32,6 +32,7 @@ from sb3_rlad.analysis.__main__ import main
 from sb3_rlad.bc import BC
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
 from sb3_rlad.datasets import make_pendulum_dataset
+from sb3_rlad.rlad import score_weighting
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.sac import OfflineSAC
 
@@ -166,7 +167,10 @@ def test_weights_are_the_rlad_models_and_lent_to_the_others(pendulum_buffer: Off
     pairs = dataset_pairs(pendulum_buffer, 50, seed=0)
     assert len(pairs) == 50 and np.isin(pairs.observations[:, 2], everything.observations[:, 2]).all()
     assert rlad_model.detector is not None
-    expected = rlad_model.detector.weights(pairs.observations, pairs.actions / 2.0, w_max=rlad_model.w_max).numpy()
+    detector = rlad_model.detector
+    expected = score_weighting(detector, w_max=rlad_model.w_max)(
+        detector.score(pairs.observations, pairs.actions / 2.0)
+    ).numpy()
     sac = OfflineSAC("MlpPolicy", dataset=pendulum_buffer, policy_kwargs=small_net(), seed=0, device="cpu")
     q_functions = {"RLAD": QFunction(rlad_model), "SAC": QFunction(sac)}
     table = q_difference_table(q_functions, QFunction(sac), [pairs])

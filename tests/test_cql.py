@@ -13,6 +13,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.cql import CQL
 from sb3_rlad.detectors import DeepSVDD
+from sb3_rlad.rlad import score_weighting
 from sb3_rlad.rlad_cql import RLADCQL
 
 from helpers import (
@@ -176,7 +177,7 @@ def test_critic_weights_score_the_bootstrap_pairs(bandit: OfflineReplayBuffer) -
     model._target_q_values, model._critic_loss = spy_target, spy_critic
     model.learn(1)
     th.testing.assert_close(detector.scored, th.cat([seen["data"].next_observations, seen["next_actions"]], dim=1))
-    expected = detector.weights(seen["data"].next_observations, seen["next_actions"]).unsqueeze(1)
+    expected = score_weighting(detector)(detector.score(seen["data"].next_observations, seen["next_actions"])).unsqueeze(1)
     th.testing.assert_close(seen["weights"], expected)
     assert not th.equal(seen["next_actions"], seen["data"].actions)
 

@@ -25,6 +25,7 @@ from sb3_rlad.detectors.__main__ import main
 from sb3_rlad.detectors.base import FILE_FORMAT, TrainingConfig, _EarlyStopping
 from sb3_rlad.detectors.evaluation import detection_auroc
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
+from sb3_rlad.rlad import score_weighting
 
 from helpers import RecordingDetector
 
@@ -247,9 +248,9 @@ def test_dagmm_mixture_is_refit_on_the_whole_training_set(fitted: dict[str, Base
 
 def test_calibration_gives_the_training_median_weight_one(detector: BaseDetector) -> None:
     training_scores = detector.score(*gaussian_pairs(4000, seed=0))
-    weighting = detector.weighting()
+    weighting = score_weighting(detector)
     assert weighting(training_scores.median()[None]).item() == pytest.approx(1.0, abs=1e-3)
-    weights = detector.weights(*gaussian_pairs(4000, seed=0))
+    weights = weighting(training_scores)
     assert (weights <= 1.0).all()
     assert (weights == 1.0).float().mean().item() == pytest.approx(0.5, abs=0.01)
 
@@ -481,7 +482,7 @@ def test_pyod_adapter_scores_saves_nothing_and_wraps_prefitted_models(tmp_path: 
     near_scores, far_scores = detector.score(*near), detector.score(*far)
     assert near_scores.dtype == th.float32 and near_scores.shape == (200,)
     assert roc_auc_score(np.r_[np.zeros(200), np.ones(200)], th.cat([near_scores, far_scores]).numpy()) > 0.95
-    weights = detector.weights(*near)
+    weights = score_weighting(detector)(near_scores)
     assert bool(((weights >= 0) & (weights <= 1)).all())
     with pytest.raises(NotImplementedError, match="weights_only"):
         detector.save(tmp_path / "pyod.pt")

@@ -1,3 +1,4 @@
+import ast
 import re
 from pathlib import Path
 
@@ -20,3 +21,57 @@ def test_version_matches_package_data() -> None:
 
     assert sb3_rlad.__version__ == (ROOT / "sb3_rlad" / "version.txt").read_text().strip()
     assert (ROOT / "sb3_rlad" / "py.typed").exists()
+
+
+def package_imports() -> dict[str, set[str]]:
+    """:return: For each module of sb3_rlad, the sb3_rlad modules it imports (at any place in the file)"""
+    modules = {
+        ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__"): path
+        for path in (ROOT / "sb3_rlad").rglob("*.py")
+    }
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        imported: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            targets = [alias.name for alias in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom) and node.module:
+                targets = [node.module, *(f"{node.module}.{alias.name}" for alias in node.names)]
+            imported |= {target for target in targets if target in modules}
+        graph[name] = imported - {name}
+    return graph
+
+
+def test_the_package_has_no_import_circle() -> None:
+    graph = package_imports()
+    # Package __init__ files re-export their own modules: an edge into a package's own module is not a circle
+    edges = {name: {target for target in targets if not target.startswith(f"{name}.")} for name, targets in graph.items()}
+    visiting: list[str] = []
+    done: set[str] = set()
+
+    def visit(module: str) -> None:
+        if module in visiting:
+            raise AssertionError(f"import circle: {' -> '.join([*visiting[visiting.index(module):], module])}")
+        if module in done:
+            return
+        visiting.append(module)
+        for target in edges[module]:
+            visit(target)
+        visiting.pop()
+        done.add(module)
+
+    for module in edges:
+        visit(module)
+
+
+def test_layers_import_only_downwards() -> None:
+    """common < detectors < rlad < the algorithms < the command-line tools; the detectors never see the RLAD layer."""
+    graph = package_imports()
+    higher = {
+        "sb3_rlad.common": ("sb3_rlad.detectors", "sb3_rlad.rlad", "sb3_rlad.rlad_", "sb3_rlad.zoo"),
+        "sb3_rlad.detectors": ("sb3_rlad.rlad", "sb3_rlad.zoo", "sb3_rlad.sac", "sb3_rlad.td3"),
+        "sb3_rlad.rlad.weights": ("sb3_rlad.detectors",),
+    }
+    for layer, forbidden in higher.items():
+        for module, targets in graph.items():
+            if module.startswith(layer):
+                assert not [t for t in targets if t.startswith(forbidden)], f"{module} imports {targets}"

@@ -1,7 +1,7 @@
 import pytest
 import torch as th
 
-from sb3_rlad.common.weights import WEIGHT_FUNCTIONS, ScoreWeighting, weight_statistics
+from sb3_rlad.rlad.weights import WEIGHT_FUNCTIONS, ScoreWeighting, weight_statistics
 
 MEDIAN, SPREAD = 2.5, 0.8
 # Weight functions with the calibrations under which f is finite and positive at the training median

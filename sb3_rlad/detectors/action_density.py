@@ -4,7 +4,6 @@ from typing import Any, ClassVar
 
 import torch as th
 
-from sb3_rlad.common.weights import Calibration
 from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
 from sb3_rlad.detectors.networks import action_mixture, mixture_density_network
 
@@ -33,7 +32,7 @@ class ActionDensity(BaseDetector):
         the score is then ``-log p(atanh(a) | s)``, without the Jacobian of the tanh
     """
 
-    default_calibration: ClassVar[Calibration] = "zscore"
+    default_calibration: ClassVar[str] = "zscore"
     default_weight_fn: ClassVar[str] = "sigmoid"
     default_lr: ClassVar[float] = 1e-3
     default_batch_size: ClassVar[int] = 256

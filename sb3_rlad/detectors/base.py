@@ -16,7 +16,6 @@ from stable_baselines3.common.utils import get_device
 from torch import nn
 
 from sb3_rlad.common.files import atomic_path
-from sb3_rlad.common.weights import Calibration, ScoreWeighting, WeightFunction
 from sb3_rlad.detectors.networks import ActionMixture, action_mixture, mixture_density_network
 
 if TYPE_CHECKING:
@@ -84,8 +83,11 @@ class BaseDetector(nn.Module, ABC):
         which a tanh policy only reaches when its float32 tanh saturates, maps to atanh(1 - 1e-6) = 7.25
     """
 
-    # Calibration and weight function that ``weighting()`` uses by default
-    default_calibration: ClassVar[Calibration] = "ratio"
+    # The name register_detector() gave the class (stored in saved files)
+    registered_name: ClassVar[str | None] = None
+    # The score calibration ("ratio": non-negative scores, "zscore": any sign) and weight function that suit
+    # the detector's scores, for the RLAD weights
+    default_calibration: ClassVar[str] = "ratio"
     default_weight_fn: ClassVar[str] = "inverse"
     default_batch_size: ClassVar[int] = 1024
     default_lr: ClassVar[float] = 1e-3
@@ -249,46 +251,6 @@ class BaseDetector(nn.Module, ABC):
             )
         return self._score_inputs(self._concat_inputs(observations, actions))
 
-    def weighting(
-        self,
-        weight_fn: str | WeightFunction | None = None,
-        calibration: Calibration | str = "auto",
-        w_max: float | None = 1.0,
-        temperature: float = 1.0,
-        normalize_batch: bool = False,
-    ) -> ScoreWeighting:
-        """
-        The score -> weight map calibrated on this detector's training scores (``sb3_rlad.common.weights``).
-
-        :param weight_fn: Weight function name or callable (``default_weight_fn`` if None)
-        :param calibration: ``"ratio"``, ``"zscore"``, ``"none"`` or ``"auto"`` (``default_calibration``)
-        :param w_max: Upper bound on the weights; None for no bound
-        :param temperature: Temperature of the ``"exp"`` weight
-        :param normalize_batch: Divide the weights by their batch mean
-        :return: A callable mapping a tensor of scores to weights
-        """
-        self._check_fitted()
-        return ScoreWeighting(
-            weight_fn=self.default_weight_fn if weight_fn is None else weight_fn,
-            calibration=self.default_calibration if calibration == "auto" else calibration,  # type: ignore[arg-type]
-            median=self.calibration_stats["median"],
-            spread=self.calibration_stats["spread"],
-            w_max=w_max,
-            temperature=temperature,
-            normalize_batch=normalize_batch,
-        )
-
-    def weights(self, observations: ArrayLike, actions: ArrayLike, **weighting_kwargs: Any) -> th.Tensor:
-        """
-        Sample weights of (observation, action) pairs; for a training loop build ``weighting()`` once instead.
-
-        :param observations: Shape (n, obs_dim)
-        :param actions: Shape (n, action_dim)
-        :param weighting_kwargs: Passed to ``weighting()``
-        :return: Float32 tensor of shape (n,) on the detector's device
-        """
-        return self.weighting(**weighting_kwargs)(self.score(observations, actions))
-
     def save(self, path: str | os.PathLike) -> None:
         """
         Write the detector to one ``.pt`` file of tensors and primitive types only, readable with
@@ -296,13 +258,16 @@ class BaseDetector(nn.Module, ABC):
 
         :param path: Destination file
         """
-        from sb3_rlad.detectors.registry import registered_name
-
         self._check_fitted()
+        name = type(self).registered_name
+        if name is None or vars(type(self)).get("registered_name") != name:
+            raise ValueError(
+                f"{type(self).__name__} is not registered: call register_detector(name, {type(self).__name__}) before saving"
+            )
         checkpoint = {
             "format": FILE_FORMAT,
             "format_version": FORMAT_VERSION,
-            "detector": registered_name(type(self)),
+            "detector": name,
             "class_name": type(self).__name__,
             "kwargs": self.get_params(),
             "input_dim": self.input_dim,

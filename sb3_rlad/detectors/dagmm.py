@@ -6,7 +6,6 @@ from typing import Any, ClassVar
 import torch as th
 import torch.nn.functional as F
 
-from sb3_rlad.common.weights import Calibration
 from sb3_rlad.detectors.base import CHUNK_SIZE, ActionFeatures, BaseDetector, TrainingConfig
 from sb3_rlad.detectors.networks import mlp
 
@@ -90,7 +89,7 @@ class DAGMM(BaseDetector):
     :param atanh_actions: Model ``atanh(a)`` of actions in [-1, 1] from tanh-squashed policies (see ``BaseDetector``)
     """
 
-    default_calibration: ClassVar[Calibration] = "zscore"
+    default_calibration: ClassVar[str] = "zscore"
     default_weight_fn: ClassVar[str] = "sigmoid"
 
     def __init__(

@@ -7,7 +7,6 @@ import torch as th
 import torch.nn.functional as F
 from torch import nn
 
-from sb3_rlad.common.weights import Calibration
 from sb3_rlad.detectors.base import CHUNK_SIZE, ActionFeatures, BaseDetector, TrainingConfig
 
 # Centre coordinates closer to 0 than this are pushed to +-CENTER_EPS: a zero coordinate is trivially
@@ -50,7 +49,7 @@ class DeepSVDD(BaseDetector):
     :param atanh_actions: Model ``atanh(a)`` of actions in [-1, 1] from tanh-squashed policies (see ``BaseDetector``)
     """
 
-    default_calibration: ClassVar[Calibration] = "ratio"
+    default_calibration: ClassVar[str] = "ratio"
     default_weight_fn: ClassVar[str] = "inverse"
     default_lr: ClassVar[float] = 3e-4
 

@@ -7,7 +7,6 @@ from typing import Any, ClassVar
 import numpy as np
 import torch as th
 
-from sb3_rlad.common.weights import Calibration
 from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
 
 # PyOD's DeepSVDD before 3.6.3 never trains (its optimizer steps skip the network): refuse older versions
@@ -55,7 +54,7 @@ class PyODDetector(BaseDetector):
     """
 
     # PyOD scores have arbitrary offsets and signs: calibrate with a z-score and the sigmoid weight
-    default_calibration: ClassVar[Calibration] = "zscore"
+    default_calibration: ClassVar[str] = "zscore"
     default_weight_fn: ClassVar[str] = "sigmoid"
     # Scores come from numpy: no gradient reaches the actions
     differentiable: ClassVar[bool] = False

@@ -48,18 +48,8 @@ def register_detector(name: str, detector_class: type[BaseDetector]) -> type[Bas
     if registered is not None and registered is not detector_class and not redefined:
         raise ValueError(f"The detector name {name!r} is already registered for {registered.__name__}")
     DETECTOR_REGISTRY[name] = detector_class
+    detector_class.registered_name = name
     return detector_class
-
-
-def registered_name(detector_class: type[BaseDetector]) -> str:
-    """
-    :param detector_class: A registered detector class
-    :return: Its registry name
-    """
-    for name, registered in DETECTOR_REGISTRY.items():
-        if registered is detector_class:
-            return name
-    raise ValueError(f"{detector_class.__name__} is not registered: call register_detector(name, {detector_class.__name__})")
 
 
 def make_detector(name: str, **kwargs: Any) -> BaseDetector:

@@ -9,7 +9,6 @@ import torch as th
 import torch.nn.functional as F
 from torch import nn
 
-from sb3_rlad.common.weights import Calibration
 from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
 from sb3_rlad.detectors.networks import mlp
 
@@ -97,7 +96,7 @@ class RND(BaseDetector):
     :param atanh_actions: Model ``atanh(a)`` of actions in [-1, 1] from tanh-squashed policies (see ``BaseDetector``)
     """
 
-    default_calibration: ClassVar[Calibration] = "ratio"
+    default_calibration: ClassVar[str] = "ratio"
     default_weight_fn: ClassVar[str] = "inverse"
     default_lr: ClassVar[float] = 3e-4
     default_batch_size: ClassVar[int] = 256

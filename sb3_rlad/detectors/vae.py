@@ -8,7 +8,6 @@ from typing import Any, ClassVar
 import torch as th
 from torch import nn
 
-from sb3_rlad.common.weights import Calibration
 from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
 from sb3_rlad.detectors.networks import mlp
 
@@ -49,7 +48,7 @@ class VAE(BaseDetector):
     :param atanh_actions: Model ``atanh(a)`` of actions in [-1, 1] from tanh-squashed policies (see ``BaseDetector``)
     """
 
-    default_calibration: ClassVar[Calibration] = "zscore"
+    default_calibration: ClassVar[str] = "zscore"
     default_weight_fn: ClassVar[str] = "sigmoid"
     default_lr: ClassVar[float] = 1e-3
     default_batch_size: ClassVar[int] = 256

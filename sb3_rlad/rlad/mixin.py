@@ -9,9 +9,9 @@ import torch as th
 
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.offline import OfflineAlgorithm
-from sb3_rlad.common.weights import WeightFunction, weight_statistics
 from sb3_rlad.detectors import BaseDetector, load_detector, make_detector
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
+from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
 
 ActorWeighting = Literal["next", "current", "none"]
 SelfRLADMixin = TypeVar("SelfRLADMixin", bound="RLADMixin")
@@ -151,7 +151,8 @@ class RLADMixin(OfflineAlgorithm):
         action_dim = int(self.action_space.shape[0])  # type: ignore[index]
         detector.check_input_dim(obs_dim + action_dim, f"the model's spaces (obs {obs_dim} + actions {action_dim})")
         self.detector = detector
-        self._weighting = detector.weighting(
+        self._weighting = score_weighting(
+            detector,
             weight_fn=self.weight_fn,
             calibration=self.calibration,
             w_max=self.w_max,

@@ -18,9 +18,9 @@ samples up to ``w_max``, atypical ones proportionally less. The functions:
 - any callable mapping a tensor of calibrated scores to a tensor of weights.
 """
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from functools import partial
-from typing import Literal
+from typing import Literal, Protocol
 
 import torch as th
 
@@ -175,6 +175,54 @@ class ScoreWeighting:
         if self.w_max is not None:
             weights = weights.clamp_max(self.w_max)
         return weights
+
+
+class CalibratedScorer(Protocol):
+    """A fitted detector, as the weights see it: the statistics of its training scores and its defaults."""
+
+    @property
+    def calibration_stats(self) -> Mapping[str, float]: ...
+
+    @property
+    def default_calibration(self) -> str: ...
+
+    @property
+    def default_weight_fn(self) -> str: ...
+
+
+def score_weighting(
+    detector: CalibratedScorer,
+    weight_fn: str | WeightFunction | None = None,
+    calibration: str = "auto",
+    w_max: float | None = 1.0,
+    temperature: float = 1.0,
+    normalize_batch: bool = False,
+) -> ScoreWeighting:
+    """
+    The score -> weight map calibrated on a fitted detector's training scores.
+
+    :param detector: A fitted detector
+    :param weight_fn: Weight function name or callable (the detector's ``default_weight_fn`` if None)
+    :param calibration: ``"ratio"``, ``"zscore"``, ``"none"`` or ``"auto"`` (the detector's ``default_calibration``)
+    :param w_max: Upper bound on the weights; None for no bound
+    :param temperature: Temperature of the ``"exp"`` weight
+    :param normalize_batch: Divide the weights by their batch mean
+    :return: A callable mapping a tensor of the detector's scores to weights
+    """
+    if not detector.calibration_stats:
+        raise RuntimeError(f"This {type(detector).__name__} is not fitted: call fit() first or use load_detector()")
+    resolved = detector.default_calibration if calibration == "auto" else calibration
+    if resolved not in ("ratio", "zscore", "none"):
+        raise ValueError(f"Unknown calibration {calibration!r}, expected 'auto', 'ratio', 'zscore' or 'none'")
+    return ScoreWeighting(
+        weight_fn=detector.default_weight_fn if weight_fn is None else weight_fn,
+        calibration=resolved,  # type: ignore[arg-type]
+        median=detector.calibration_stats["median"],
+        spread=detector.calibration_stats["spread"],
+        w_max=w_max,
+        temperature=temperature,
+        normalize_batch=normalize_batch,
+    )
 
 
 def weight_statistics(weights: th.Tensor) -> dict[str, th.Tensor]:
