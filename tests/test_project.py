@@ -50,7 +50,7 @@ def test_the_package_has_no_import_circle() -> None:
 
     def visit(module: str) -> None:
         if module in visiting:
-            raise AssertionError(f"import circle: {' -> '.join([*visiting[visiting.index(module):], module])}")
+            raise AssertionError(f"import circle: {' -> '.join([*visiting[visiting.index(module) :], module])}")
         if module in done:
             return
         visiting.append(module)
