@@ -6,13 +6,16 @@ import pytest
 import torch as th
 
 from sb3_rlad import OfflineReplayBuffer
-from sb3_rlad.common import fast_step
+from sb3_rlad.bear import BEAR
+from sb3_rlad.common import fast_step, offline
 from sb3_rlad.common.fast_step import FunctionalAdam, adam_tensors, adam_update
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.rlad_sac import RLADSAC
+from sb3_rlad.rlad_td3 import RLADTD3
+from sb3_rlad.td3_bc import TD3BC
 
-from helpers import DETECTOR_FIT, SMALL_SVDD, small_net
+from helpers import DETECTOR_FIT, SMALL_SVDD, Bandit, bandit_dataset, small_net
 
 
 @pytest.fixture(autouse=True)
@@ -138,3 +141,43 @@ def test_compiled_update_scores_with_residual_atanh_detectors(pendulum: OfflineR
 def test_compiled_update_refuses_gsde(pendulum: OfflineReplayBuffer) -> None:
     with pytest.raises(ValueError, match=r"compile_update=True does not support gSDE \(use_sde=True\)"):
         make_rlad(pendulum, weight_fn="none", use_sde=True, compile_update=True)
+
+
+def test_auto_compiles_long_runs_only(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, monkeypatch: pytest.MonkeyPatch) -> None:
+    short = make_rlad(pendulum, detector=svdd)
+    assert short.compile_update == "auto"
+    short.learn(3)
+    assert short._compiled_update is None  # a short run steps eagerly
+    monkeypatch.setattr(offline, "COMPILE_MIN_STEPS", 4)
+    eager = make_rlad(pendulum, detector=svdd, compile_update=False)
+    auto = make_rlad(pendulum, detector=svdd)
+    assert_all_close(trained(auto, 4, seed=1), trained(eager, 4, seed=1))
+    assert auto._compiled_update is not None
+    # A non-Adam optimizer: "auto" steps eagerly, True is refused with the reason
+    sgd = {"optimizer_class": th.optim.SGD, **small_net()}
+    model = RLADSAC("MlpPolicy", dataset=pendulum, detector=svdd, seed=0, device="cpu", policy_kwargs=sgd)
+    model.learn(4)
+    assert model._compiled_update is None
+    with pytest.raises(ValueError, match="the optimizers must be plain Adam, but it is a SGD"):
+        RLADSAC("MlpPolicy", dataset=pendulum, detector=svdd, device="cpu", policy_kwargs=sgd, compile_update=True)
+
+
+@pytest.mark.parametrize("algo", [RLADTD3, TD3BC])
+def test_compiled_td3_update_is_the_eager_update(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, algo: type) -> None:
+    """Both graphs (with and without the delayed actor update) against the eager step, RLAD weights included."""
+    kwargs: dict[str, Any] = {"detector": svdd} if algo is RLADTD3 else {}
+    settings = {"batch_size": 64, "seed": 0, "device": "cpu", "policy_kwargs": small_net(), **kwargs}
+    eager = algo("MlpPolicy", dataset=pendulum, compile_update=False, **settings)
+    compiled = algo("MlpPolicy", dataset=pendulum, compile_update=True, **settings)
+    for model in (eager, compiled):
+        th.manual_seed(1)
+        model.learn(5)
+    for (name, ours), theirs in zip(compiled.policy.state_dict().items(), eager.policy.state_dict().values(), strict=True):
+        th.testing.assert_close(ours, theirs, msg=name)
+
+
+def test_algorithms_without_a_compiled_update_refuse_it() -> None:
+    with pytest.raises(ValueError, match="BEAR has no compiled update: compile_update must be False or 'auto'"):
+        BEAR("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", compile_update=True)
+    with pytest.raises(ValueError, match="compile_update must be True, False or 'auto', got 'yes'"):
+        BEAR("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", compile_update="yes")

@@ -1,5 +1,5 @@
 """
-Command line of the Q-value analysis (paper sections 5.1, 5.2 and A.3).
+Command line of the Q-value analysis (paper sections 5.1, 5.2 and A.3)::
 
     python -m sb3_rlad.analysis qstar --env Pendulum-v1 --steps 20000 --work-dir runs/qstar-pendulum [--seed 0]
     python -m sb3_rlad.analysis ood --dataset mini-d4rl/hopper/medium-v0 -o out/ [--random-steps 10000] \\
@@ -10,8 +10,8 @@ Command line of the Q-value analysis (paper sections 5.1, 5.2 and A.3).
     python -m sb3_rlad.analysis pendulum-q --qstar pendulum-sac.zip --models RLAD-SAC=rlad_sac:run/model.zip -o out/
 
 A model is ``[LABEL=]ALGO:PATH``: ALGO is a name of the train CLI (``rlad_sac``, ``sac``, ...) or a dotted
-class path (``sb3_rlad.cql.CQL``). ``qdiff`` and ``tsne`` extract D_ood (and write ``ood.npz``) unless
-``--ood`` names a file ``ood`` wrote.
+class path (``sb3_rlad.cql.CQL``). ``qdiff`` and ``tsne`` extract ``D_ood`` (and write ``ood.npz``) unless
+``--ood`` names a file that ``ood`` wrote.
 """
 
 import argparse

@@ -1,11 +1,11 @@
 """
-Q-values of trained models in the env's own units, the Q* proxy, and Q_difference = Q - Q* (paper section 5.1).
+Q-values of trained models in the env's own units, the ``Q*`` proxy, and ``Q_difference = Q - Q*`` (paper section 5.1).
 
 Everything here takes (s, a) pairs as the environment emits and receives them: raw observations and
 actions within the action space's bounds. Each model's :class:`QFunction` converts them to what its
 critic saw in training (the dataset's observation transforms, SB3's actions rescaled to [-1, 1]) and
 converts the critic's output back to the dataset's reward units, so models trained on differently
-transformed data and a Q* proxy with its own action space are compared on equal terms.
+transformed data and a ``Q*`` proxy with its own action space are compared on equal terms.
 """
 
 import importlib
@@ -116,7 +116,7 @@ class QFunction:
     critic (TQC: quantiles per network) counts each network's quantile mean.
 
     :param model: An SB3 model with a ``critic`` (SAC, TD3, TQC, CrossQ, their offline and RLAD
-        variants, CQL, ...): an online SB3 SAC serves as the Q* proxy
+        variants, CQL, ...): an online SB3 SAC serves as the ``Q*`` proxy
     :param reduce: ``"min"`` or ``"mean"`` over the critic's Q-networks
     """
 
@@ -233,9 +233,9 @@ def load_model(algo: str, path: str | Path, device: str = "cpu") -> BaseAlgorith
 
 def load_qstar(path: str | Path, device: str = "cpu") -> SAC:
     """
-    :param path: Zip of an online SB3 SAC agent (``/work/shared/policies/*.zip``, :func:`train_qstar`)
+    :param path: Zip of an online SB3 SAC agent (for instance one that :func:`train_qstar` wrote)
     :param device: Torch device
-    :return: The agent, whose critic is the Q* proxy
+    :return: The agent, whose critic is the ``Q*`` proxy
     """
     if not Path(path).is_file():
         raise FileNotFoundError(f"No Q* proxy file {path}")
@@ -261,7 +261,7 @@ def train_qstar(
     :param eval_freq: Steps between evaluations (each writes a checkpoint)
     :param learning_starts: Uniform-random warm-up steps
     :param verbose: 1 prints each evaluation
-    :return: The zip of the final checkpoint, the Q* proxy
+    :return: The zip of the final checkpoint, the ``Q*`` proxy
     """
     config = OnlineRunConfig(env_id, seed, learning_starts, eval_freq, eval_episodes=5)
     run = OnlineRun(work_dir, config, verbose=verbose)
@@ -276,10 +276,10 @@ def q_difference_table(
     reference_weights: str | None = None,
 ) -> pd.DataFrame:
     """
-    Q_difference(s, a) = Q(s, a) - Q*(s, a) of every model on every set, with each pair's RLAD weight.
+    ``Q_difference(s, a) = Q(s, a) - Q*(s, a)`` of every model on every set, with each pair's RLAD weight.
 
     :param q_functions: The models by label
-    :param q_star: The Q* proxy
+    :param q_star: The ``Q*`` proxy
     :param sets: The sets (D, D_ood)
     :param reference_weights: Label of the RLAD model whose weights the models without a detector get
         (CQL, offline SAC); None: the first RLAD model's; with no RLAD model the weight column is NaN
@@ -318,8 +318,8 @@ def q_difference_table(
 def summary_table(table: pd.DataFrame) -> pd.DataFrame:
     """
     :param table: Output of :func:`q_difference_table`
-    :return: Per model and set (in order of appearance): ``n``, means of Q, Q* and Q_difference, mean |Q_difference|,
-        fraction of pairs with Q > Q* (overestimated), mean weight
+    :return: Per model and set (in order of appearance): ``n``, means of Q, ``Q*`` and Q_difference, mean
+        ``|Q_difference|``, fraction of pairs with ``Q > Q*`` (overestimated), mean weight
     """
     grouped = table.groupby(["model", "set"], sort=False)
     summary = pd.DataFrame(

@@ -50,7 +50,7 @@ class BEAR(OfflineAlgorithm, SAC):
 
     1. Behaviour model: one step on the conditional VAE's loss ``mse + vae_kl_weight * KL`` on the batch's (s, a).
     2. Target: ``n_target_samples`` actions a'_i ~ pi(s'); ``v_i = lambda min_j Qtarget_j(s', a'_i) +
-       (1 - lambda) max_j Qtarget_j(s', a'_i)``; a'* = argmax_i v_i (the action whose value the target uses, also
+       (1 - lambda) max_j Qtarget_j(s', a'_i)``; ``a'* = argmax_i v_i`` (the action whose value the target uses, also
        the one the detector scores); ``y = r + gamma (1 - d) (v* - ent_coef log pi(a'*|s'))``.
     3. Critic: ``sum_j mean_b[(Q_j(s_b, a_b) - y_b)^2]``.
     4. Actor: ``mean_b[ent_coef log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b)] + mean_b[lagrange (MMD_b - mmd_threshold)]``,
@@ -215,7 +215,7 @@ class BEAR(OfflineAlgorithm, SAC):
         self.record_update(losses, th.cat(current_q_values, dim=1))
 
     def _target(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor]:
-        """:return: The critic's target y, shape (batch, 1), and the next action a'* it bootstraps from"""
+        """:return: The critic's target y, shape (batch, 1), and the next action ``a'*`` it bootstraps from"""
         batch_size, n_samples = data.next_observations.shape[0], self.n_target_samples
         next_observations = data.next_observations.repeat_interleave(n_samples, dim=0)
         next_actions, next_log_prob = actor_log_prob(self.actor, next_observations)

@@ -6,7 +6,7 @@ from gymnasium.envs.registration import EnvSpec
 
 def make_env(env: str | EnvSpec, **kwargs) -> gym.Env:
     """
-    ``gym.make`` that also knows the Gymnasium-Robotics envs (AdroitHand*, ...) datasets refer to.
+    ``gym.make`` that also knows the Gymnasium-Robotics envs (``AdroitHand*``, ...) datasets refer to.
 
     :param env: Environment id or spec (a Minari dataset's ``env_spec``)
     :param kwargs: Passed to ``gym.make``

@@ -13,6 +13,8 @@ import torch._dynamo
 
 # The torch.compile backend of compile_step (tests use "aot_eager": the same graph, without inductor's C++ build)
 COMPILE_BACKEND = "inductor"
+# torch.compile's mode per device type: CUDA graphs on a GPU (one launch per step), the default elsewhere
+COMPILE_MODES = {"cuda": "reduce-overhead"}
 # Lets dynamo put torch.autograd.grad (forward and backward) into the compiled graph instead of breaking it there
 TRACE_AUTOGRAD = {"trace_autograd_ops": True}
 
@@ -189,12 +191,14 @@ def descend(loss: th.Tensor, optimizer: FunctionalAdam | AdamTensors) -> None:
         optimizer.descend(loss)
 
 
-def compile_step(step: Callable[..., Any]) -> Callable[..., Any]:
+def compile_step(step: Callable[..., Any], device: th.device) -> Callable[..., Any]:
     """
-    :param step: A function doing a whole gradient step with :func:`gradient_descent`
+    :param step: A function doing a whole gradient step with :func:`descend` on :class:`AdamTensors`
+    :param device: The device it runs on (on a GPU the graph is captured with CUDA graphs, :data:`COMPILE_MODES`)
     :return: It compiled as one graph (``fullgraph``: a graph break is an error); the first call compiles
     """
-    compiled = th.compile(step, fullgraph=True, backend=COMPILE_BACKEND)
+    mode = COMPILE_MODES.get(th.device(device).type) if COMPILE_BACKEND == "inductor" else None
+    compiled = th.compile(step, fullgraph=True, backend=COMPILE_BACKEND, mode=mode)
 
     def run(*args: Any) -> Any:
         with torch._dynamo.config.patch(TRACE_AUTOGRAD):

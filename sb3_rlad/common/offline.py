@@ -1,7 +1,7 @@
 """Training SB3 off-policy algorithms from an offline dataset, without environment interaction."""
 
 from collections.abc import Sequence
-from typing import Any, TypeAlias, TypeVar
+from typing import Any, ClassVar, Literal, TypeAlias, TypeVar
 
 import minari
 import torch as th
@@ -13,15 +13,20 @@ from stable_baselines3.common.utils import get_device, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rlad.common.env_util import make_env
+from sb3_rlad.common.fast_step import compile_step, unsupported_reason
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.target_update import TargetUpdater
 
 DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | Sequence[str | minari.MinariDataset]
+CompileSetting: TypeAlias = bool | Literal["auto"]
 SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
 
 # Interaction settings that have no meaning when there is no interaction.
 ONLINE_ONLY_KWARGS = ("learning_starts", "train_freq", "gradient_steps", "buffer_size", "replay_buffer_class")
+# compile_update="auto" compiles the update for a learn() call of at least this many gradient steps: compiling takes
+# about 40-60 s without a cache on a 2-core CPU and saves about 4 ms a step (SAC, batch 256, 256x256)
+COMPILE_MIN_STEPS = 20_000
 
 
 class DivergenceError(RuntimeError):
@@ -64,9 +69,19 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     :param fused_optimizers: Run the optimizers' updates as PyTorch's fused kernels (Adam: the same update,
         2.5x faster on CPU, equal to the loop implementation within float rounding); False keeps SB3's
         default implementation, bit for bit
+    :param compile_update: Run the algorithm's update function compiled with ``torch.compile`` (for the
+        algorithms with ``compilable = True``): the same function as the eager step, equal to it within float
+        rounding; ``"auto"`` (default) compiles for a ``learn()`` call of at least :data:`COMPILE_MIN_STEPS`
+        gradient steps, where the compile time pays for itself, and steps eagerly otherwise (or when the
+        optimizers are not plain Adam, or with gSDE). The first compiled step compiles (about a minute on a
+        CPU, seconds once inductor's cache holds the graph: ``TORCHINDUCTOR_CACHE_DIR``, by default
+        ``/tmp/torchinductor_<user>``); on a GPU the graph runs as CUDA graphs (``mode="reduce-overhead"``)
     :param kwargs: The host algorithm's other arguments (interaction settings such as ``learning_starts``
         or ``train_freq`` are refused: there is no interaction)
     """
+
+    # Whether _update(data, noise..., update flags..., optimizers...) can run compiled (compile_update)
+    compilable: ClassVar[bool] = False
 
     # Set by the host algorithm's _setup_model() (SAC, TD3, TQC, CrossQ)
     critic: Any
@@ -83,8 +98,14 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         max_abs_q: float = 1e6,
         divergence_check_interval: int = 100,
         fused_optimizers: bool = True,
+        compile_update: CompileSetting = "auto",
         **kwargs: Any,
     ):
+        if compile_update not in (True, False, "auto"):
+            raise ValueError(f"compile_update must be True, False or 'auto', got {compile_update!r}")
+        if compile_update is True and not self.compilable:
+            raise ValueError(f"{type(self).__name__} has no compiled update: compile_update must be False or 'auto'")
+        self.compile_update = compile_update
         self.max_abs_q = max_abs_q
         self.divergence_check_interval = divergence_check_interval
         self.fused_optimizers = fused_optimizers
@@ -120,6 +141,35 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if self.fused_optimizers:
             self._fuse_optimizers()
         self._reset_update_statistics()
+        self._compiled_update: Any = None
+        if self.compile_update is True:
+            self._use_compiled_update(True)
+
+    # The compiled update
+
+    def _compile_blocker(self) -> str | None:
+        """:return: Why the update cannot run compiled, or None if it can"""
+        if not self.compilable:
+            return f"{type(self).__name__} has no compiled update"
+        if getattr(self, "use_sde", False):
+            return "compile_update=True does not support gSDE (use_sde=True)"
+        reasons = [reason for reason in map(unsupported_reason, self._optimizers()) if reason is not None]
+        return f"the optimizers must be plain Adam, but {reasons[0]}" if reasons else None
+
+    def _use_compiled_update(self, compiled: bool) -> None:
+        """Switch between the eager and the compiled update (compiling it the first time)."""
+        if not compiled:
+            self._compiled_update = None
+            return
+        blocker = self._compile_blocker()
+        if blocker is not None:
+            raise ValueError(blocker)
+        if self._compiled_update is None:
+            self._compiled_update = compile_step(self._update, self.device)
+
+    def _update(self, *args: Any) -> tuple[dict[str, th.Tensor], th.Tensor]:
+        """The algorithm's whole update of one batch, as a function of tensors (compilable algorithms)."""
+        raise NotImplementedError
 
     def set_dataset(self, dataset: DatasetLike) -> None:
         """
@@ -284,6 +334,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         return [
             *super()._excluded_save_params(),
             "_target_updaters",
+            "_compiled_update",
             "_statistic_sums",
             "_statistic_counts",
             "_first_bad_update",
@@ -367,6 +418,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         :return: The trained model
         """
         self.dataset  # noqa: B018 -- fails early with a clear message when there is no dataset
+        if self.compile_update == "auto":
+            self._use_compiled_update(total_timesteps >= COMPILE_MIN_STEPS and self._compile_blocker() is None)
         super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
         self.check_divergence()
         return self

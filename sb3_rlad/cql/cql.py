@@ -80,6 +80,9 @@ class CQL(OfflineSAC):
         seed, device, verbose, tensorboard_log, ...) and ``fused_optimizers``
     """
 
+    # The Lagrange step is an optimizer step inside the critic loss, and the sampled actions draw their own noise
+    compilable = False
+
     def __init__(
         self,
         policy: Any,
@@ -104,9 +107,6 @@ class CQL(OfflineSAC):
             raise ValueError(f"cql_n_actions must be >= 1, got {cql_n_actions}")
         if bc_steps < 0:
             raise ValueError(f"bc_steps must be >= 0, got {bc_steps}")
-        if kwargs.get("compile_update"):
-            # The Lagrange step is an optimizer step inside the critic loss, and the sampled actions draw their own noise
-            raise ValueError(f"{type(self).__name__} has no compiled update: compile_update must be False")
         if dataset is not None and not isinstance(dataset, OfflineReplayBuffer):
             dataset = OfflineReplayBuffer.from_minari(dataset, kwargs.get("device", "auto"), normalize_observations=True)
         self.cql_alpha = cql_alpha

@@ -1,5 +1,5 @@
 """
-Command line of the dataset builder.
+Command line of the dataset builder::
 
     python -m sb3_rlad.datasets make pendulum [--steps 50000] [--seed 0] [--overwrite]
     python -m sb3_rlad.datasets make --env Hopper-v5 --levels random,medium --online-steps 200000 \\

@@ -113,7 +113,7 @@ def build_d4rl_datasets(
     Reference scores: D4RL's published ones for the env family, else the random policy's mean return
     and the best checkpoint's evaluation return.
 
-    :param env_id: Gymnasium env id with a Box action space (MuJoCo v5, Pendulum-v1, AdroitHand*-v1)
+    :param env_id: Gymnasium env id with a Box action space (MuJoCo v5, Pendulum-v1, ``AdroitHand*-v1``)
     :param levels: Levels to build, from :data:`LEVELS`
     :param online_steps: Total online SAC steps
     :param dataset_steps: Steps of the random, medium and expert datasets (rounded up to whole episodes)

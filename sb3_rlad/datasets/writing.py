@@ -134,7 +134,7 @@ def episodes_from_transitions(
 
     A final episode that neither terminated nor was truncated is marked truncated at its last step.
 
-    :param observations: Observation at each step, shape (n, *obs_shape)
+    :param observations: Observation at each step, shape ``(n, *obs_shape)``
     :param next_observations: Observation after each step (the true one, also at episode ends)
     :param actions: Action at each step, in the env's action space
     :param rewards: Reward of each step

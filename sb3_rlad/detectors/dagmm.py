@@ -24,7 +24,7 @@ def mixture_terms(
     :param means: Means mu, shape (K, d)
     :param covariances: Covariances Sigma, shape (K, d, d)
     :param jitter: Added to the covariance diagonals
-    :return: ``L_k^{-1}`` stacked as (K * d, d), ``L_k^{-1} mu_k`` as (K, d), and the per-component constant
+    :return: ``L_k^{-1}`` stacked as ``(K * d, d)``, ``L_k^{-1} mu_k`` as (K, d), and the per-component constant
         ``log phi_k - d/2 log(2 pi) - sum log diag L_k`` as (K,)
     """
     n_components, dim = means.shape
@@ -61,8 +61,8 @@ class DAGMM(BaseDetector):
     Deep Autoencoding Gaussian Mixture Model: a compression autoencoder gives, per sample, the feature
     ``z = [z_c, relative reconstruction error, cosine similarity]``; an estimation network assigns
     ``z`` softly to ``K`` Gaussian components; the score is the energy ``E(z)`` (negative log-density of
-    the mixture). Training minimizes reconstruction error + ``lambda_energy`` * mean energy +
-    ``lambda_cov`` * a scale-free sum of inverse covariance diagonals. After training the mixture is refit on the whole
+    the mixture). Training minimizes reconstruction error + ``lambda_energy`` x mean energy +
+    ``lambda_cov`` x a scale-free sum of inverse covariance diagonals. After training the mixture is refit on the whole
     training set (not the last mini-batch) and stored.
 
     :param hidden_sizes: Widths of the compression encoder's hidden layers (the decoder mirrors them)

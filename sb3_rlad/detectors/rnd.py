@@ -17,7 +17,7 @@ def bilinear_features(actions: th.Tensor, observations: th.Tensor) -> th.Tensor:
     """
     :param actions: Shape (n, action_dim)
     :param observations: Shape (n, obs_dim)
-    :return: ``(a, s, a ⊗ s)``, shape (n, action_dim + obs_dim + action_dim * obs_dim)
+    :return: ``(a, s, a ⊗ s)``, shape ``(n, action_dim + obs_dim + action_dim * obs_dim)``
     """
     products = (actions.unsqueeze(2) * observations.unsqueeze(1)).flatten(1)
     return th.cat((actions, observations, products), dim=1)

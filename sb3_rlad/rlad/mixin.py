@@ -38,7 +38,7 @@ class RLADMixin(OfflineAlgorithm):
       ``w = f(u(s', a'))``, a' the action the target bootstraps from (``weight_fn``, ``w_max``, ``calibration``,
       ``actor_weighting``);
     - an **actor penalty** ``lambda mean_b z(s_b, a~_b)``, a~ ~ pi(s_b), differentiated through the detector
-      into the action; the host's own actor objective is then divided by its batch mean |Q| (as SPOT does), so
+      into the action; the host's own actor objective is then divided by its batch mean ``|Q|`` (as SPOT does), so
       that lambda does not depend on the reward scale (``actor_penalty``);
     - a **target penalty**: the bootstrap value at (s', a') loses ``beta min(max(z(s', a'), 0), c)``, i.e.
       ``y = r + gamma (1 - d) (Q'(s', a') [- alpha log pi(a'|s')] - beta clip(z(s', a'), 0, c))``
@@ -268,7 +268,7 @@ class RLADMixin(OfflineAlgorithm):
 
         :param objective: The host's per-sample actor loss (e.g. SAC's ``alpha log pi(a~|s) - min_j Q_j(s, a~)``),
             shape (batch, 1)
-        :param q_values: The Q-values in it, shape (batch, 1): their detached batch mean |Q| scales the objective
+        :param q_values: The Q-values in it, shape (batch, 1): their detached batch mean ``|Q|`` scales the objective
         :param observations: s of the batch
         :param actions_pi: a~ ~ pi(s), reparametrized: the penalty's gradient flows into them
         :param bootstrap_weights: The critic's weights w(s', a') of this batch, or None

@@ -9,10 +9,10 @@ SelfRLADBEAR = TypeVar("SelfRLADBEAR", bound="RLADBEAR")
 class RLADBEAR(RLADMixin, BEAR):
     """
     :class:`~sb3_rlad.bear.BEAR` with the RLAD terms of an anomaly detector's score (see
-    :class:`~sb3_rlad.rlad.RLADMixin`). The detector scores (s', a'*), the action whose value the target uses:
-    the weights w(s', a'*) multiply the per-sample Bellman error, and the policy-improvement term of the actor
+    :class:`~sb3_rlad.rlad.RLADMixin`). The detector scores ``(s', a'*)``, the action whose value the target uses:
+    the weights ``w(s', a'*)`` multiply the per-sample Bellman error, and the policy-improvement term of the actor
     loss (``actor_weighting``), never the MMD term (the support constraint, which an atypical bootstrap should not
-    loosen); the target penalty is subtracted from v(s', a'*) inside the discount, the actor penalty is added to
+    loosen); the target penalty is subtracted from ``v(s', a'*)`` inside the discount, the actor penalty is added to
     the policy-improvement term. With ``weight_fn="none"`` and no penalty it is :class:`~sb3_rlad.bear.BEAR`.
 
     :param policy: The policy model to use (``MlpPolicy``: :class:`~sb3_rlad.bear.BEARPolicy`)

@@ -34,7 +34,7 @@ class RLADSAC(RLADMixin, OfflineSAC):
     :param actor_penalty: lambda >= 0 of the actor penalty ``lambda mean_b z(s_b, a~_b)`` (0: none)
     :param target_penalty: beta >= 0 of the target penalty ``beta clip(z(s', a'), 0, c)`` (0: none)
     :param target_penalty_clip: Upper bound c of the standardized score in the target penalty
-    :param max_abs_q: Bound on |Q| beyond which training stops with a ``DivergenceError``
+    :param max_abs_q: Bound on ``|Q|`` beyond which training stops with a ``DivergenceError``
     :param divergence_check_interval: Gradient steps between two divergence checks
     :param compile_update: Run the update as one ``torch.compile``'d graph (see :class:`~sb3_rlad.sac.OfflineSAC`)
     :param kwargs: SAC's arguments (learning_rate, batch_size, tau, gamma, ent_coef, target_update_interval,

@@ -30,7 +30,7 @@ class RLADTD3(RLADMixin, OfflineTD3):
     :param w_max: Upper bound on the weights (None: unbounded)
     :param calibration: Score calibration: ``"auto"`` (the detector's), ``"ratio"``, ``"zscore"``, ``"none"``
     :param actor_weighting: Actor-loss weights: ``"next"`` (the critic's), ``"current"`` (w(s, pi(s))) or ``"none"``
-    :param max_abs_q: Bound on |Q| beyond which training stops with a ``DivergenceError``
+    :param max_abs_q: Bound on ``|Q|`` beyond which training stops with a ``DivergenceError``
     :param divergence_check_interval: Gradient steps between two divergence checks
     :param actor_penalty: lambda >= 0 of the actor penalty (SPOT's form on this host; 0: none)
     :param target_penalty: beta >= 0 of the target penalty ``beta clip(z(s', a'), 0, c)`` (0: none)

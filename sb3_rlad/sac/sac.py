@@ -8,7 +8,7 @@ from stable_baselines3.sac.policies import CnnPolicy, MlpPolicy, MultiInputPolic
 
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef
-from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, descend
+from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
 
@@ -23,20 +23,19 @@ class OfflineSAC(OfflineAlgorithm, SAC):
     are equal within float rounding). ``target_update_interval`` counts gradient steps over the whole run.
 
     The update is written once, in :meth:`_update`, with three hooks a subclass changes (the target, the
-    critic loss, the actor loss); ``compile_update=True`` runs that same function compiled.
+    critic loss, the actor loss); ``compile_update`` runs that same function compiled: the entropy-coefficient,
+    critic and actor updates as one graph (``torch.autograd.grad`` and Adam written with ``_foreach`` ops on the
+    optimizers' own state; the batch and the policy's Gaussian noise are drawn outside it, from the same random
+    stream as the eager step), about 1.5-2x faster on CPU. Overridden loss hooks must be traceable (no optimizer
+    steps or Python state inside them).
 
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, ...)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param dataset: An ``OfflineReplayBuffer`` or Minari dataset id(s)
-    :param compile_update: Run the entropy-coefficient, critic and actor updates as one ``torch.compile``'d graph
-        (``torch.autograd.grad`` and Adam written with ``_foreach`` ops on the optimizers' own state; the batch
-        and the policy's Gaussian noise are drawn outside it, from the same random stream as the eager step).
-        About 1.5-2x faster on CPU, equal to the eager step within float rounding, saved and loaded the same;
-        the first ``train()`` compiles (tens of seconds). Needs Adam optimizers and no gSDE; overridden loss
-        hooks must be traceable (no optimizer steps or Python state inside them)
     :param kwargs: SAC's arguments (learning_rate, batch_size, tau, gamma, ent_coef, target_update_interval,
         target_entropy, policy_kwargs, seed, device, verbose, tensorboard_log, ...) and ``OfflineAlgorithm``'s
-        (max_abs_q, divergence_check_interval, fused_optimizers)
+        (max_abs_q, divergence_check_interval, fused_optimizers, compile_update: ``True``, ``False`` or
+        ``"auto"``, see :class:`~sb3_rlad.common.offline.OfflineAlgorithm`)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -44,16 +43,10 @@ class OfflineSAC(OfflineAlgorithm, SAC):
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
-
-    def __init__(self, policy: Any, env: Any = None, *, compile_update: bool = False, **kwargs: Any):
-        self.compile_update = compile_update
-        super().__init__(policy, env, **kwargs)
-        if compile_update and self.use_sde:
-            raise ValueError("compile_update=True does not support gSDE (use_sde=True)")
+    compilable = True
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        self._compiled_update = compile_step(self._update) if self.compile_update else None
         self._actor_adam = FunctionalAdam(self.actor.optimizer)
         self._critic_adam = FunctionalAdam(self.critic.optimizer)
         self._ent_coef_adam = None if self.ent_coef_optimizer is None else FunctionalAdam(self.ent_coef_optimizer)
@@ -62,7 +55,6 @@ class OfflineSAC(OfflineAlgorithm, SAC):
     def _excluded_save_params(self) -> list[str]:
         return [
             *super()._excluded_save_params(),
-            "_compiled_update",
             "_actor_adam",
             "_critic_adam",
             "_ent_coef_adam",

@@ -6,7 +6,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.td3.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
-from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, descend
+from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.target_update import TargetUpdater
@@ -21,17 +21,16 @@ class OfflineTD3(OfflineAlgorithm, TD3):
     the dataset, parameter for parameter (with ``fused_optimizers=False``, bit for bit).
 
     The update is written once, in :meth:`_update`, with the actor loss as a hook (:meth:`_actor_loss`, which
-    TD3+BC changes); ``compile_update=True`` runs that same function compiled.
+    TD3+BC changes); ``compile_update`` runs that same function compiled (two graphs: with and without the
+    delayed actor update; the target policy noise is drawn outside them, from the same random stream as the
+    eager step).
 
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, ...)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param dataset: An ``OfflineReplayBuffer`` or Minari dataset id(s)
-    :param compile_update: Run the critic and the delayed actor updates as ``torch.compile``'d graphs (one with
-        the actor update, one without; the target policy noise is drawn outside them, from the same random stream
-        as the eager step), equal to the eager step within float rounding; the first ``train()`` compiles.
-        Needs Adam optimizers
     :param kwargs: TD3's arguments (learning_rate, batch_size, tau, gamma, policy_delay, target_policy_noise,
         target_noise_clip, policy_kwargs, seed, device, verbose, tensorboard_log, ...) and ``OfflineAlgorithm``'s
+        (max_abs_q, divergence_check_interval, fused_optimizers, compile_update)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -40,19 +39,16 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         "MultiInputPolicy": MultiInputPolicy,
     }
 
-    def __init__(self, policy: Any, env: Any = None, *, compile_update: bool = False, **kwargs: Any):
-        self.compile_update = compile_update
-        super().__init__(policy, env, **kwargs)
+    compilable = True
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        self._compiled_update = compile_step(self._update) if self.compile_update else None
         self._actor_adam = FunctionalAdam(self.actor.optimizer)
         self._critic_adam = FunctionalAdam(self.critic.optimizer)
         self._adam_tensors: list[AdamTensors] = []
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_compiled_update", "_actor_adam", "_critic_adam", "_adam_tensors"]
+        return [*super()._excluded_save_params(), "_actor_adam", "_critic_adam", "_adam_tensors"]
 
     def _make_target_updaters(self) -> list[TargetUpdater]:
         return [
