@@ -2,7 +2,6 @@
 
 import contextlib
 import importlib
-import importlib.util
 import io
 import os
 import re
@@ -75,39 +74,25 @@ html_show_sourcelink = False
 html_copy_source = False
 html_theme_options: dict[str, Any] = {"navigation_depth": 3} if html_theme == "sphinx_rtd_theme" else {}
 
-# Internal notes of the developers that docstrings cite: not part of the published documentation
-_INTERNAL_REFERENCES = [
-    re.compile(r"DESIGN\.md, (?=the paper\))"),
-    re.compile(r" ?\(DESIGN\.md[^()]*\)"),
-    re.compile(r"DESIGN\.md(, | section \d+(\.\d+)?)?"),
-    re.compile(r"``/[^`]*/shared/[^`]*``, "),  # a path on the developers' machines
-]
-
-
-# The docstrings write formulas as plain text outside ``literals``: |Q| is an absolute value, not a reST
-# substitution, and a lone * (a'*, (n, *shape), Q*) is a product or a superscript, not emphasis.
+# The docstrings write formulas in ``literals``, so that reST reads no markup in them (|Q| would be a
+# substitution reference). These modules, edited elsewhere when the others were fixed, still write an absolute
+# value as plain |x| outside a literal: escape it there until their docstrings write ``|x|`` too, then drop them.
+_PLAIN_ABSOLUTE_VALUE_MODULES = {"sb3_rlad.rlad_tqc.rlad_tqc", "sb3_rlad.rlad_crossq.rlad_crossq"}
 _LITERAL = re.compile(r"(``.+?``)", re.DOTALL)
 _ABSOLUTE_VALUE = re.compile(r"\|([^|\s`]+)\|")
-_LONE_STAR = re.compile(r"(?<![*\\])\*(?!\*)")
 
 
-def _escape_plain_text(text: str) -> str:
-    """Escape ``|x|`` and lone ``*`` in the parts of ``text`` that are not inline literals."""
-    parts = _LITERAL.split(text)
+def escape_absolute_values(app: Sphinx, what: str, name: str, obj: Any, options: Any, lines: list[str]) -> None:
+    """
+    ``autodoc-process-docstring``: in the docstrings of ``_PLAIN_ABSOLUTE_VALUE_MODULES``, escape ``|x|`` outside
+    inline literals. The number of lines is kept.
+    """
+    if getattr(obj, "__module__", None) not in _PLAIN_ABSOLUTE_VALUE_MODULES:
+        return
+    parts = _LITERAL.split("\n".join(lines))
     for index in range(0, len(parts), 2):
-        parts[index] = _LONE_STAR.sub(r"\\*", _ABSOLUTE_VALUE.sub(r"\\|\1\\|", parts[index]))
-    return "".join(parts)
-
-
-def clean_docstring(app: Sphinx, what: str, name: str, obj: Any, options: Any, lines: list[str]) -> None:
-    """
-    ``autodoc-process-docstring``: remove citations of the developers' design notes, and escape the plain-text
-    formula characters that reST would read as markup (see above). The number of lines is kept.
-    """
-    text = "\n".join(lines)
-    for pattern in _INTERNAL_REFERENCES:
-        text = pattern.sub("", text)
-    lines[:] = _escape_plain_text(text).split("\n")
+        parts[index] = _ABSOLUTE_VALUE.sub(r"\\|\1\\|", parts[index])
+    lines[:] = "".join(parts).split("\n")
 
 
 class CliHelp(SphinxDirective):
@@ -144,36 +129,7 @@ class CliHelp(SphinxDirective):
         return [block]
 
 
-class IfImportable(SphinxDirective):
-    """
-    ``.. if-importable:: sb3_rlad.detectors.vae`` (a module) or ``sb3_rlad.common.offline:DivergenceError`` (a
-    name in a module): parse the content only if it exists in the checkout, for pages about code that is still
-    being added or moved.
-    """
-
-    required_arguments = 1
-    has_content = True
-
-    def run(self) -> list[nodes.Node]:
-        if not _importable(self.arguments[0]):
-            return []
-        container = nodes.container()
-        self.state.nested_parse(self.content, self.content_offset, container)
-        return container.children
-
-
-def _importable(target: str) -> bool:
-    module_name, _, attribute = target.partition(":")
-    try:
-        if importlib.util.find_spec(module_name) is None:
-            return False
-    except ModuleNotFoundError:  # a parent package is missing
-        return False
-    return not attribute or hasattr(importlib.import_module(module_name), attribute)
-
-
 def setup(app: Sphinx) -> dict[str, Any]:
-    app.connect("autodoc-process-docstring", clean_docstring)
+    app.connect("autodoc-process-docstring", escape_absolute_values)
     app.add_directive("cli-help", CliHelp)
-    app.add_directive("if-importable", IfImportable)
     return {"parallel_read_safe": True, "parallel_write_safe": True}

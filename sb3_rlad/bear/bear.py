@@ -72,7 +72,7 @@ class BEAR(OfflineAlgorithm, SAC):
     ``bear/examples/bear_hdf5_d4rl.py`` and ``rlkit/torch/sac/bear.py`` (which also uses the current policy, not
     a policy target, for the target actions).
 
-    :param policy: The policy model to use (``MlpPolicy``: :class:`BEARPolicy`)
+    :param policy: The policy model to use (``MlpPolicy``: :class:`~sb3_rlad.bear.BEARPolicy`)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param dataset: An ``OfflineReplayBuffer`` or Minari dataset id(s)
     :param learning_rate: The critic's learning rate (and the entropy coefficient's), a constant or a schedule
@@ -94,7 +94,7 @@ class BEAR(OfflineAlgorithm, SAC):
     :param log_lagrange_bounds: Range the log Lagrange multiplier is clipped to after each step
     :param warmup_steps: Gradient steps during which the actor minimizes the MMD term only
     :param vae_kl_weight: Weight of the KL term of the VAE loss
-    :param policy_kwargs: :class:`BEARPolicy` arguments (net_arch, n_critics, vae_net_arch, vae_latent_dim,
+    :param policy_kwargs: :class:`~sb3_rlad.bear.BEARPolicy` arguments (net_arch, n_critics, vae_net_arch, vae_latent_dim,
         n_eval_samples, ...)
     :param kwargs: SAC's other arguments (target_update_interval, target_entropy, seed, device, verbose,
         tensorboard_log, ...); ``use_sde`` is refused

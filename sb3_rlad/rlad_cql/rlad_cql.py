@@ -10,7 +10,7 @@ class RLADCQL(RLADMixin, CQL):
     """
     :class:`CQL` with the RLAD terms of an anomaly detector's score (see :class:`~sb3_rlad.rlad.RLADMixin`): the
     weights w(s', a'~pi(s')) multiply the per-sample Bellman error and the actor loss as in
-    :class:`~sb3_rlad.rlad_sac.RLADSAC`, and the penalties act on the target and the actor loss as there; the
+    :class:`~sb3_rlad.RLADSAC`, and the penalties act on the target and the actor loss as there; the
     conservative regularizer stays unweighted (it acts on sampled actions, not on the bootstrap), and so does the
     behaviour-cloning warm start. With ``weight_fn="none"`` and no penalty it is :class:`CQL`.
 
