@@ -72,7 +72,7 @@ from sb3_rlad.common.files import write_text
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import dataset_ids, model_kwargs, plain_data, resolve_hyperparams
-from sb3_rlad.zoo.runs import env_slug
+from sb3_rlad.zoo.runs import run_slug
 
 BENCHMARKS = Path(__file__).parent
 RESULTS = BENCHMARKS / "results"
@@ -343,7 +343,7 @@ class Job:
 
     def folder(self, output: Path) -> Path:
         """:return: Where the run's ``result.json`` goes"""
-        return output / "runs" / env_slug(self.dataset) / f"{self.algo}_{self.side}_seed{self.seed}"
+        return output / "runs" / run_slug(self.dataset) / f"{self.algo}_{self.side}_seed{self.seed}"
 
     def hyperparams(self) -> dict[str, Any]:
         """:return: Our resolved hyperparameters of the run (the zoo config, ``steps`` gradient steps)"""

@@ -4,7 +4,6 @@ import contextlib
 import importlib
 import io
 import os
-import re
 import shlex
 import sys
 from pathlib import Path
@@ -74,26 +73,6 @@ html_show_sourcelink = False
 html_copy_source = False
 html_theme_options: dict[str, Any] = {"navigation_depth": 3} if html_theme == "sphinx_rtd_theme" else {}
 
-# The docstrings write formulas in ``literals``, so that reST reads no markup in them (|Q| would be a
-# substitution reference). These modules, edited elsewhere when the others were fixed, still write an absolute
-# value as plain |x| outside a literal: escape it there until their docstrings write ``|x|`` too, then drop them.
-_PLAIN_ABSOLUTE_VALUE_MODULES = {"sb3_rlad.rlad_tqc.rlad_tqc", "sb3_rlad.rlad_crossq.rlad_crossq"}
-_LITERAL = re.compile(r"(``.+?``)", re.DOTALL)
-_ABSOLUTE_VALUE = re.compile(r"\|([^|\s`]+)\|")
-
-
-def escape_absolute_values(app: Sphinx, what: str, name: str, obj: Any, options: Any, lines: list[str]) -> None:
-    """
-    ``autodoc-process-docstring``: in the docstrings of ``_PLAIN_ABSOLUTE_VALUE_MODULES``, escape ``|x|`` outside
-    inline literals. The number of lines is kept.
-    """
-    if getattr(obj, "__module__", None) not in _PLAIN_ABSOLUTE_VALUE_MODULES:
-        return
-    parts = _LITERAL.split("\n".join(lines))
-    for index in range(0, len(parts), 2):
-        parts[index] = _ABSOLUTE_VALUE.sub(r"\\|\1\\|", parts[index])
-    lines[:] = "".join(parts).split("\n")
-
 
 class CliHelp(SphinxDirective):
     """
@@ -130,6 +109,5 @@ class CliHelp(SphinxDirective):
 
 
 def setup(app: Sphinx) -> dict[str, Any]:
-    app.connect("autodoc-process-docstring", escape_absolute_values)
     app.add_directive("cli-help", CliHelp)
     return {"parallel_read_safe": True, "parallel_write_safe": True}

@@ -32,7 +32,7 @@ from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.backends import Display, Job, Outcome, run_local, run_ray
 from sb3_rlad.zoo.config import ConfigError
 from sb3_rlad.zoo.experiment import run_hyperparams
-from sb3_rlad.zoo.runs import env_slug, find_run
+from sb3_rlad.zoo.runs import find_run, run_slug
 
 MUJOCO_TASKS = [
     f"mini-d4rl/{env}/{level}-v0"
@@ -115,7 +115,7 @@ def plan(args: argparse.Namespace) -> tuple[list[Job], list[tuple[str, str, int,
         argv = train_argv(args, algo, dataset, seed)
         hyperparams = run_hyperparams(train.make_parser().parse_args(argv))
         evaluation = {"eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes}
-        folder = find_run(Path(args.log_folder) / algo, env_slug(dataset), hyperparams, arguments=evaluation)
+        folder = find_run(Path(args.log_folder) / algo, run_slug(dataset), hyperparams, arguments=evaluation)
         if folder is None:
             todo.append(Job(algo, dataset, seed, hyperparams["n_timesteps"], tuple(argv)))
         else:

@@ -20,7 +20,7 @@ from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import dataset_ids, load_yaml
-from sb3_rlad.zoo.runs import CONFIG_FILE, checkpoints, env_slug, latest_run_id, list_runs
+from sb3_rlad.zoo.runs import CONFIG_FILE, checkpoints, latest_run_id, list_runs, run_slug
 
 
 def run_folder(log_folder: Path, algo: str, env_key: str, exp_id: int = 0) -> Path:
@@ -31,7 +31,7 @@ def run_folder(log_folder: Path, algo: str, env_key: str, exp_id: int = 0) -> Pa
     :param exp_id: Run id (0: the latest finished run)
     :return: The finished run folder
     """
-    algo_folder, slug = log_folder / algo, env_slug(env_key)
+    algo_folder, slug = log_folder / algo, run_slug(env_key)
     if exp_id == 0:
         finished = list_runs(algo_folder, slug)
         if not finished:
@@ -59,7 +59,7 @@ def model_path(folder: Path, env_key: str, load_best: bool = False, load_checkpo
             raise FileNotFoundError(f"No checkpoint at step {load_checkpoint} in {folder}; checkpoints: {list(saved)}")
         path = saved[load_checkpoint]
     else:
-        path = folder / f"{env_slug(env_key)}.zip"
+        path = folder / f"{run_slug(env_key)}.zip"
     if not path.is_file():
         raise FileNotFoundError(f"No model {path}")
     return path

@@ -14,9 +14,9 @@ from pathlib import Path
 import torch as th
 from stable_baselines3.common.logger import SummaryWriter
 
+from sb3_rlad.common.overrides import ConfigError, StoreDict
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.config import ConfigError, StoreDict
 from sb3_rlad.zoo.experiment import seeded, train
 
 

@@ -9,7 +9,7 @@ import stable_baselines3
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.common.reference_scores import ReferenceScores, d4rl_reference_scores
-from sb3_rlad.datasets import PENDULUM_DATASET_ID, build_d4rl_datasets, env_slug, make_pendulum_dataset
+from sb3_rlad.datasets import PENDULUM_DATASET_ID, build_d4rl_datasets, env_short_name, make_pendulum_dataset
 from sb3_rlad.datasets.__main__ import main
 from sb3_rlad.datasets.d4rl_protocol import medium_target_return, select_medium_checkpoint
 from sb3_rlad.datasets.online import LOG_FILE, TRANSITIONS_FILE, OnlineRun, OnlineRunConfig
@@ -247,9 +247,9 @@ def test_list_and_env_slug(capsys: pytest.CaptureFixture, minari_root: Path) -> 
     out = capsys.readouterr().out
     assert str(minari_root) in out
     assert f"{PENDULUM_DATASET_ID}: 200 steps, 1 episodes" in out
-    assert env_slug("Hopper-v5") == "hopper"
-    assert env_slug("AdroitHandPen-v1") == "pen"
-    assert env_slug("HalfCheetah-v5") == "halfcheetah"
+    assert env_short_name("Hopper-v5") == "hopper"
+    assert env_short_name("AdroitHandPen-v1") == "pen"
+    assert env_short_name("HalfCheetah-v5") == "halfcheetah"
 
 
 def test_hopper_medium_replay_keeps_terminations(tmp_path: Path) -> None:

@@ -442,7 +442,7 @@ def test_cli_fit_and_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     write_policy_dataset("test/pendulum/other-v0", seed=1)
     path = str(tmp_path / "svdd.pt")
     fit_args = ["fit", "--dataset", "test/pendulum/policy-v0", "--detector", "deep_svdd", "-o", path, "--epochs", "3"]
-    params = ["--param", "hidden_sizes=(16,)", "--param", "rep_dim=4", "--param", "action_features=residual"]
+    params = ["--param", "hidden_sizes:(16,)", "rep_dim:4", "action_features:residual"]
     assert main([*fit_args, "--batch-size", "64", *params]) == 0
     loaded = load_detector(path, device="cpu")
     assert loaded.get_params()["rep_dim"] == 4 and loaded.get_params()["action_features"] == "residual"
@@ -467,8 +467,10 @@ def test_cli_reports_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert main(["evaluate", "--detector", missing, "--dataset", "test/pendulum/policy-v0"]) == 2
     assert "missing.pt" in capsys.readouterr().err
     bad_param = ["fit", "--dataset", "test/pendulum/policy-v0", "--detector", "dagmm", "-o", missing, "--param", "rank"]
-    assert main(bad_param) == 2
-    assert "KEY=VALUE" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        main(bad_param)
+    assert exit_info.value.code == 2
+    assert "--param Expected key:value, got 'rank'" in capsys.readouterr().err
 
 
 def test_pyod_adapter_scores_saves_nothing_and_wraps_prefitted_models(tmp_path: Path) -> None:

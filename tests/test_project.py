@@ -74,4 +74,5 @@ def test_layers_import_only_downwards() -> None:
     for layer, forbidden in higher.items():
         for module, targets in graph.items():
             if module.startswith(layer):
-                assert not [t for t in targets if t.startswith(forbidden)], f"{module} imports {targets}"
+                # The top-level package imports every algorithm: a lower layer never imports it either
+                assert not [t for t in targets if t.startswith(forbidden) or t == "sb3_rlad"], f"{module} imports {targets}"

@@ -8,10 +8,11 @@ import pytest
 import yaml
 
 from sb3_rlad import evaluate, train
+from sb3_rlad.common.overrides import ConfigError, parse_value
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.zoo import experiment
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.config import ZOO_CONFIGS, ConfigError, parse_value, resolve_hyperparams
+from sb3_rlad.zoo.config import ZOO_CONFIGS, resolve_hyperparams
 from sb3_rlad.zoo.runs import list_runs
 
 SLUG = "sb3-rlad-pendulum-random-v0"

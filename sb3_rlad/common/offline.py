@@ -302,7 +302,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     def _divergence_codes_of(self, loss_names: tuple[str, ...]) -> th.Tensor:
         """
         :param loss_names: The losses of an update
-        :return: The divergence codes of its checks: each loss is finite, then |Q| is within max_abs_q
+        :return: The divergence codes of its checks: each loss is finite, then ``|Q|`` is within max_abs_q
         """
         codes = self._divergence_codes.get(loss_names)
         if codes is None:

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import minari
 from minari.storage.datasets_root_dir import get_dataset_path
 
-from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.datasets.d4rl_protocol import LEVELS, build_d4rl_datasets
 from sb3_rlad.datasets.pendulum import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.datasets.writing import dataset_exists

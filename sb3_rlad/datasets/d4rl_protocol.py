@@ -29,7 +29,7 @@ LEVELS = ("random", "medium", "medium-replay", "expert", "medium-expert")
 ONLINE_ALGORITHM = "SB3 SAC (default hyperparameters)"
 
 
-def env_slug(env_id: str) -> str:
+def env_short_name(env_id: str) -> str:
     """
     The env part of a dataset id: lower case, without version and without the ``AdroitHand`` prefix.
 
@@ -47,7 +47,7 @@ def dataset_id(namespace: str, env_id: str, level: str) -> str:
     :param level: One of :data:`LEVELS`
     :return: ``<namespace>/<env-slug>/<level>-v0``
     """
-    return f"{namespace}/{env_slug(env_id)}/{level}-v0"
+    return f"{namespace}/{env_short_name(env_id)}/{level}-v0"
 
 
 def medium_target_return(reference: ReferenceScores) -> float:

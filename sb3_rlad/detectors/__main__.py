@@ -2,19 +2,18 @@
 Command line of the anomaly detectors.
 
     python -m sb3_rlad.detectors fit --dataset mini-d4rl/hopper/medium-v0 --detector deep_svdd -o hopper_svdd.pt \\
-        [--epochs N] [--batch-size N] [--lr LR] [--seed 0] [--holdout 0.1] [--param rep_dim=16 ...] [--progress-bar]
+        [--epochs N] [--batch-size N] [--lr LR] [--seed 0] [--holdout 0.1] [--param rep_dim:16 ...] [--progress-bar]
     python -m sb3_rlad.detectors evaluate --detector hopper_svdd.pt --dataset mini-d4rl/hopper/medium-v0 \\
         [--other-dataset mini-d4rl/hopper/expert-v0] [--noise-std 0.3] [--seed 0]
 """
 
 import argparse
-import ast
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
 
-from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.overrides import StoreDict
 from sb3_rlad.detectors import BaseDetector, DetectorFileError, PyODDetector, load_detector, make_detector
 from sb3_rlad.detectors.evaluation import detection_auroc
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
@@ -65,7 +64,14 @@ def _parser() -> argparse.ArgumentParser:
         default=0.1,
         help="fraction of the dataset's last transitions left out for evaluate (default 0.1)",
     )
-    fit.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="detector hyperparameter (repeatable)")
+    fit.add_argument(
+        "--param",
+        nargs="+",
+        action=StoreDict,
+        default={},
+        metavar="KEY:VALUE",
+        help='detector hyperparameters, as the train CLI\'s -params (hidden_sizes:"(64, 64)" action_features:residual)',
+    )
     fit.add_argument("--progress-bar", action="store_true", help="show a progress bar")
     evaluate = commands.add_parser("evaluate", help="print the detection AUROC table of a saved detector")
     evaluate.add_argument("--detector", required=True, help="the detector's .pt file")
@@ -77,26 +83,12 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _parse_params(items: Sequence[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` pairs; values are Python literals where they parse as one, strings otherwise."""
-    params = {}
-    for item in items:
-        key, separator, value = item.partition("=")
-        if not separator or not key:
-            raise ValueError(f"--param expects KEY=VALUE, got {item!r}")
-        try:
-            params[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            params[key] = value
-    return params
-
-
 def _fit(args: argparse.Namespace) -> None:
     if not 0.0 <= args.holdout < 1.0:
         raise ValueError(f"--holdout must be in [0, 1), got {args.holdout}")
     buffer = OfflineReplayBuffer.from_minari(args.dataset, device="cpu")
     n_fit = buffer.size() - int(buffer.size() * args.holdout)
-    detector = make_detector(args.detector, **_parse_params(args.param))
+    detector = make_detector(args.detector, **args.param)
     start = time.perf_counter()
     detector.fit(
         (buffer.observations[:n_fit], buffer.actions[:n_fit]),

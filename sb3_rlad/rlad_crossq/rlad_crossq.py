@@ -40,7 +40,7 @@ class RLADCrossQ(RLADMixin, CrossQ):
     :param w_max: Upper bound on the weights (None: unbounded)
     :param calibration: Score calibration: ``"auto"`` (the detector's), ``"ratio"``, ``"zscore"``, ``"none"``
     :param actor_weighting: Actor-loss weights: ``"next"`` (the critic's), ``"current"`` (w(s, a~)) or ``"none"``
-    :param max_abs_q: Bound on |Q| beyond which training stops with a ``DivergenceError``
+    :param max_abs_q: Bound on ``|Q|`` beyond which training stops with a ``DivergenceError``
     :param divergence_check_interval: Gradient steps between two divergence checks
     :param kwargs: CrossQ's arguments (learning_rate, batch_size, gamma, ent_coef, target_entropy, policy_delay,
         policy_kwargs, seed, device, verbose, tensorboard_log, ...)

@@ -56,7 +56,7 @@ class RLADTQC(RLADMixin, TQC):
     :param w_max: Upper bound on the weights (None: unbounded)
     :param calibration: Score calibration: ``"auto"`` (the detector's), ``"ratio"``, ``"zscore"``, ``"none"``
     :param actor_weighting: Actor-loss weights: ``"next"`` (the critic's), ``"current"`` (w(s, a~)) or ``"none"``
-    :param max_abs_q: Bound on |quantile| beyond which training stops with a ``DivergenceError``
+    :param max_abs_q: Bound on ``|quantile|`` beyond which training stops with a ``DivergenceError``
     :param divergence_check_interval: Gradient steps between two divergence checks
     :param kwargs: TQC's arguments (learning_rate, batch_size, tau, gamma, ent_coef, target_update_interval,
         target_entropy, top_quantiles_to_drop_per_net, policy_kwargs, seed, device, verbose, tensorboard_log, ...)

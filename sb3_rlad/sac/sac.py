@@ -138,7 +138,7 @@ class OfflineSAC(OfflineAlgorithm, SAC):
         """
         :param data: The batch
         :param next_actions: a' ~ pi(s'), shape (batch, action_dim)
-        :param next_log_prob: log pi(a'|s'), shape (batch, 1)
+        :param next_log_prob: ``log pi(a'|s')``, shape (batch, 1)
         :param ent_coef: The entropy coefficient of this update
         :param target_penalty: A penalty of the bootstrapped values of shape (batch, 1), or None
         :return: The soft Bellman target ``r + gamma (1 - d) (min_j Qtarget_j(s', a') - alpha log pi(a'|s') - penalty)``

@@ -25,10 +25,10 @@ from sb3_rlad.zoo.runs import (
     LOCK_FILE,
     checkpoints,
     create_partial_run,
-    env_slug,
     find_run,
     finish_run,
     run_lock,
+    run_slug,
     save_model,
 )
 
@@ -113,7 +113,7 @@ def _logger(args: argparse.Namespace, folder: Path, start: Start, done: int) -> 
     if args.verbose >= 1:
         formats.append(HumanOutputFormat(sys.stdout))
     if args.tensorboard_log is not None:
-        tensorboard = Path(args.tensorboard_log) / env_slug(args.env) / folder.name if args.tensorboard_log else folder
+        tensorboard = Path(args.tensorboard_log) / run_slug(args.env) / folder.name if args.tensorboard_log else folder
         formats.append(make_output_format("tensorboard", str(tensorboard)))
     return Logger(str(folder), formats)
 
@@ -190,7 +190,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
     hyperparams = run_hyperparams(args)
     # Loaded first: a missing dataset must not leave a run folder behind.
     buffer = OfflineReplayBuffer.from_minari(dataset_ids(hyperparams), args.device, **hyperparams["dataset_kwargs"])
-    algo_folder, slug = Path(args.log_folder) / args.algo, env_slug(args.env)
+    algo_folder, slug = Path(args.log_folder) / args.algo, run_slug(args.env)
     while True:
         start = _start(args, hyperparams, algo_folder, slug)
         try:
@@ -226,7 +226,7 @@ def _train_in(
             progress_bar=args.progress,
             **({} if args.log_interval < 0 else {"log_interval": args.log_interval}),
         )
-        save_model(model, folder / f"{env_slug(args.env)}.zip")
+        save_model(model, folder / f"{run_slug(args.env)}.zip")
     finally:
         logger.close()
     final = finish_run(folder)

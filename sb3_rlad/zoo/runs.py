@@ -28,7 +28,7 @@ LOCK_FILE = ".lock"
 CHECKPOINT_PATTERN = re.compile(r"rl_model_(\d+)_steps\.zip")
 
 
-def env_slug(env_key: str) -> str:
+def run_slug(env_key: str) -> str:
     """
     :param env_key: Dataset id (``"mini-d4rl/hopper/medium-v0"``)
     :return: Its folder name, ``/`` replaced by ``-`` as RL Zoo does for env ids (``"mini-d4rl-hopper-medium-v0"``)

@@ -1,0 +1,104 @@
+"""
+``key:value`` overrides of the command-line tools, parsed from Python literal syntax without ``eval``: literals,
+``dict(key=literal, ...)`` and dotted names (``nn.ReLU``, kept as strings) only.
+"""
+
+import argparse
+import ast
+from collections.abc import Sequence
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A hyperparameter file, entry, key or value that cannot be used."""
+
+
+def _literal(node: ast.AST, text: str) -> Any:
+    """
+    :param node: A parsed expression
+    :param text: The whole value, for the error message
+    :return: The value of a literal, ``dict(...)`` call or dotted name (as a string)
+    """
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd) and isinstance(node.operand, ast.Constant):
+        value = _literal(node.operand, text)
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return -value if isinstance(node.op, ast.USub) else value
+    if isinstance(node, ast.List):
+        return [_literal(element, text) for element in node.elts]
+    if isinstance(node, ast.Tuple):
+        return tuple(_literal(element, text) for element in node.elts)
+    if isinstance(node, ast.Dict) and all(key is not None for key in node.keys):
+        return {_literal(key, text): _literal(value, text) for key, value in zip(node.keys, node.values, strict=True)}  # type: ignore[arg-type]
+    is_dict_call = isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict"
+    if is_dict_call and not node.args and all(keyword.arg is not None for keyword in node.keywords):  # type: ignore[attr-defined]
+        return {keyword.arg: _literal(keyword.value, text) for keyword in node.keywords}  # type: ignore[attr-defined]
+    if isinstance(node, ast.Name | ast.Attribute) and _dotted_name(node) is not None:
+        return _dotted_name(node)
+    raise ConfigError(
+        f"Cannot use {text!r}: {ast.unparse(node)!r} is not allowed. Values may only hold literals (numbers, strings, "
+        "True/False/None, lists, tuples, {...}), dict(key=value, ...) and names such as nn.ReLU"
+    )
+
+
+def _dotted_name(node: ast.AST) -> str | None:
+    """:return: ``"a.b.c"`` for a chain of plain names, else None"""
+    if isinstance(node, ast.Name):
+        return node.id
+    if isinstance(node, ast.Attribute):
+        prefix = _dotted_name(node.value)
+        return None if prefix is None else f"{prefix}.{node.attr}"
+    return None
+
+
+def parse_value(text: str) -> Any:
+    """
+    Parse a value written in Python literal syntax, without ``eval``.
+
+    :param text: ``"3e-4"``, ``"[256, 256]"``, ``"dict(net_arch=[64, 64])"``, ``"auto"``, ``"logs/detector.pt"``, ...
+    :return: The value; text without brackets that is not a literal (a path, ``lin_3e-4``) stays a string
+    :raises ConfigError: For bracketed code that is not a literal (a call other than ``dict``, a comprehension, ...)
+    """
+    is_code = any(bracket in text for bracket in "()[]{}")
+    try:
+        return _literal(ast.parse(text.strip(), mode="eval").body, text)
+    except SyntaxError as error:
+        if is_code:
+            raise ConfigError(f"Cannot parse {text!r}: {error.msg}") from error
+    except ConfigError:
+        if is_code:
+            raise
+    return text
+
+
+def parse_pairs(pairs: Sequence[str]) -> dict[str, Any]:
+    """
+    :param pairs: ``key:value`` strings, as RL Zoo's ``-params``
+    :return: The dict, each value parsed with :func:`parse_value`
+    """
+    parsed: dict[str, Any] = {}
+    for pair in pairs:
+        key, separator, value = pair.partition(":")
+        if not separator or not key:
+            raise ConfigError(f"Expected key:value, got {pair!r}")
+        try:
+            parsed[key] = parse_value(value)
+        except ConfigError as error:
+            raise ConfigError(f"{key}: {error}") from error
+    return parsed
+
+
+class StoreDict(argparse.Action):
+    """
+    ``argparse`` action storing ``key:value`` pairs as a dict (:func:`parse_pairs`).
+
+    In: ``learning_rate:1e-3 policy_kwargs:"dict(net_arch=[64, 64])"``;
+    out: ``{"learning_rate": 0.001, "policy_kwargs": {"net_arch": [64, 64]}}``.
+    """
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option_string: Any = None):
+        try:
+            setattr(namespace, self.dest, parse_pairs(values))
+        except ConfigError as error:
+            parser.error(f"{option_string} {error}")
