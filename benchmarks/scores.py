@@ -64,6 +64,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "TD3 AD actor 0.3": {**PENALTY, **TD3_HOST, "actor_penalty": 0.3},
     "TD3 AD actor 1": {**PENALTY, **TD3_HOST, "actor_penalty": 1.0},
     "TD3 AD actor 1 target 0.3": {**PENALTY, **TD3_HOST, "actor_penalty": 1.0, "target_penalty": 0.3},
+    # Second round: weaker actor penalties, and the detector (VAE as SPOT, RND as SAC-RND) on the TD3 host
+    "SAC AD actor 0.1 ent 0.05": {**PENALTY, "actor_penalty": 0.1, "ent_coef": 0.05, "compile_update": True},
+    "TD3 AD actor 0.03": {**PENALTY, **TD3_HOST, "actor_penalty": 0.03},
+    "TD3 AD actor 0.1 target 0.03": {**PENALTY, **TD3_HOST, "actor_penalty": 0.1, "target_penalty": 0.03},
+    "TD3 VAE actor 0.1": {
+        **TD3_HOST, "detector": "vae", "detector_kwargs": {"atanh_actions": True, "n_samples": 1}, "weight_fn": "none",
+        "actor_penalty": 0.1,
+    },
+    "TD3 RND actor 0.1": {
+        **TD3_HOST, "detector": "rnd", "detector_kwargs": {"atanh_actions": True}, "weight_fn": "none", "actor_penalty": 0.1,
+    },
 }  # fmt: skip
 
 

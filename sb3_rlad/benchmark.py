@@ -8,7 +8,8 @@ Each run is ``python -m sb3_rlad.train`` with the D4RL protocol (evaluation ever
 the same hyperparameters and seed is skipped; a crashed run is retried once (it resumes from its last
 checkpoint). The normalized scores (last and best evaluation, mean +- std over seeds, per dataset and
 averaged) are written to ``<log-folder>/benchmark/``: ``runs.csv``, ``summary.csv``, ``summary.md``
-and ``learning_curves.png``.
+and ``learning_curves.png``, with the training diagnostics of every run (its last mean Q and entropy coefficient
+in ``diagnostics.md``, their curves in ``diagnostics.png``).
 
 ``--backend ray`` runs each run as a Ray task (one CPU; a share of a GPU when the cluster has one) on a
 local Ray of ``--max-workers`` CPUs, or on an existing cluster with ``--ray-address``; the output is the
@@ -27,7 +28,14 @@ import pandas as pd
 from sb3_rlad import train
 from sb3_rlad.common.files import write_text
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
-from sb3_rlad.zoo.aggregate import markdown_table, plot_learning_curves, run_table, summary_table
+from sb3_rlad.zoo.aggregate import (
+    diagnostics_table,
+    markdown_table,
+    plot_diagnostics,
+    plot_learning_curves,
+    run_table,
+    summary_table,
+)
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.backends import Display, Job, Outcome, run_local, run_ray
 from sb3_rlad.zoo.config import ConfigError
@@ -78,6 +86,7 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--eval-freq", type=int, default=5000, help="Evaluate every n gradient steps; D4RL: 5000")
     parser.add_argument("--eval-episodes", type=int, default=10, help="Episodes per evaluation; D4RL: 10")
     parser.add_argument("--save-freq", type=int, default=100_000, help="Checkpoint every n gradient steps, for resuming")
+    parser.add_argument("--log-interval", type=int, default=1000, help="Gradient steps between two training log dumps")
     parser.add_argument("--backend", choices=["local", "ray"], default="local", help="Where the runs execute")
     parser.add_argument("--ray-address", help="Address of an existing Ray cluster (default: a local Ray)")
     parser.add_argument("--max-workers", type=int, default=1, help="Runs at a time, or the local Ray's CPUs (default 1)")
@@ -92,6 +101,7 @@ def train_argv(args: argparse.Namespace, algo: str, dataset: str, seed: int) -> 
     """:return: The ``python -m sb3_rlad.train`` arguments of one run of the grid"""
     argv = ["--algo", algo, "--env", dataset, "--seed", str(seed), "-f", args.log_folder, "--eval-freq", str(args.eval_freq),
             "--eval-episodes", str(args.eval_episodes), "--save-freq", str(args.save_freq), "-n", str(args.n_timesteps),
+            "--log-interval", str(args.log_interval),
             "--device", args.device, "--num-threads", "1"]  # fmt: skip
     if args.conf_file:
         conf = Path(args.conf_file)
@@ -133,7 +143,8 @@ def execute(args: argparse.Namespace, jobs: Sequence[Job], display: Display) -> 
 
 def write_results(runs: pd.DataFrame, folder: Path) -> pd.DataFrame:
     """
-    Write ``runs.csv``, ``summary.csv``, ``summary.md`` and ``learning_curves.png``.
+    Write ``runs.csv``, ``summary.csv``, ``summary.md``, ``diagnostics.md``, ``learning_curves.png`` and
+    ``diagnostics.png`` (the mean Q and entropy coefficient curves of every run).
 
     :param runs: Output of :func:`run_table`
     :param folder: Output folder
@@ -144,7 +155,9 @@ def write_results(runs: pd.DataFrame, folder: Path) -> pd.DataFrame:
     write_text(folder / "runs.csv", runs.to_csv(index=False))
     write_text(folder / "summary.csv", summary.to_csv(index=False))
     write_text(folder / "summary.md", markdown_table(summary))
+    write_text(folder / "diagnostics.md", diagnostics_table(runs))
     plot_learning_curves(runs, folder / "learning_curves.png")
+    plot_diagnostics(runs, folder / "diagnostics.png")
     return summary
 
 

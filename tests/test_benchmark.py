@@ -29,7 +29,8 @@ def confs(tmp_path: Path) -> Path:
 
 def bench_args(confs: Path, logs: Path, *extra: str) -> list[str]:
     return ["--algos", "rlad_sac,sac", "--datasets", "pendulum", "--seeds", "0-1", "-n", "200", "--eval-freq", "100",
-            "--eval-episodes", "2", "-conf", str(confs), "-f", str(logs), "--max-workers", "2", *extra]  # fmt: skip
+            "--log-interval", "50", "--eval-episodes", "2", "-conf", str(confs), "-f", str(logs), "--max-workers", "2",
+            *extra]  # fmt: skip
 
 
 def test_grid_parsing() -> None:
@@ -78,6 +79,14 @@ def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: 
     mean, std = expected[("sac", "average", "best")]
     assert f"{mean:.1f} ± {std:.1f}" in (output / "summary.md").read_text()
     assert (output / "learning_curves.png").read_bytes().startswith(b"\x89PNG")
+    assert (output / "diagnostics.png").read_bytes().startswith(b"\x89PNG")
+    # The diagnostics are each run's last logged mean Q and entropy coefficient
+    runs = pd.read_csv(output / "runs.csv")
+    for run in runs.itertuples():
+        progress = pd.read_csv(Path(run.folder) / "progress.csv")
+        assert run.final_mean_q == pytest.approx(progress["train/mean_q"].dropna().iloc[-1])
+        assert run.final_ent_coef == pytest.approx(progress["train/ent_coef"].dropna().iloc[-1])
+    assert f"| {runs['final_mean_q'][runs['algo'] == 'sac'].mean():.4g} |" in (output / "diagnostics.md").read_text()
 
     capsys.readouterr()
     again = benchmark.main(bench_args(confs, logs))  # everything is finished: nothing runs

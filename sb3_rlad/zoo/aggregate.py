@@ -4,7 +4,9 @@ Aggregate finished runs into the paper's kind of table and figure.
 From each run's ``evaluations.npz``: the mean normalized score of every evaluation (the learning
 curve), ``last`` (the final evaluation) and ``best`` (the best evaluation); then mean +- std across
 seeds (``np.std``, ddof=0, as CORL), per dataset and averaged over datasets (each seed's average over
-the datasets, then mean +- std of those averages).
+the datasets, then mean +- std of those averages). From each run's ``progress.csv``, the training
+diagnostics that say whether a score stands on a sound critic: the last logged mean Q and entropy
+coefficient, and their curves.
 """
 
 from collections.abc import Sequence
@@ -12,10 +14,15 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+
+from sb3_rlad.common.files import atomic_path
 
 AVERAGE = "average"
 METRICS = ("last", "best")
+# Training diagnostics read from progress.csv: the column, and its name in the tables
+DIAGNOSTICS = {"train/mean_q": "final_mean_q", "train/ent_coef": "final_ent_coef"}
 
 
 def learning_curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -27,17 +34,36 @@ def learning_curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
         return evaluations["timesteps"], evaluations["normalized_scores"].mean(axis=1)
 
 
+def training_curves(folder: Path) -> pd.DataFrame:
+    """
+    :param folder: A run folder
+    :return: The logged training diagnostics (:data:`DIAGNOSTICS`) by gradient step, one row per logger dump
+        (empty without a ``progress.csv``)
+    """
+    path = folder / "progress.csv"
+    if not path.is_file() or path.stat().st_size == 0:
+        return pd.DataFrame(columns=["step", *DIAGNOSTICS])
+    progress = pd.read_csv(path)
+    columns = [column for column in DIAGNOSTICS if column in progress]
+    curves = progress.dropna(subset=columns, how="all") if columns else progress.iloc[:0]
+    return curves.reindex(columns=["time/total_timesteps", *DIAGNOSTICS]).rename(columns={"time/total_timesteps": "step"})
+
+
 def run_table(runs: Sequence[tuple[str, str, int, Path]]) -> pd.DataFrame:
     """
     :param runs: ``(algo, dataset, seed, folder)`` of the finished runs
-    :return: One row per run: algo, dataset, seed, folder, last, best, n_evaluations
+    :return: One row per run: algo, dataset, seed, folder, last, best, n_evaluations, and the last logged value of
+        each training diagnostic (NaN where the algorithm logs none, e.g. the entropy coefficient of TD3)
     """
     rows = []
     for algo, dataset, seed, folder in runs:
         _, scores = learning_curve(folder)
+        curves = training_curves(folder)
+        final = {name: curves[column].dropna().iloc[-1] if curves[column].notna().any() else np.nan
+                 for column, name in DIAGNOSTICS.items()}  # fmt: skip
         rows.append({"algo": algo, "dataset": dataset, "seed": seed, "folder": str(folder), "last": scores[-1],
-                     "best": scores.max(), "n_evaluations": len(scores)})  # fmt: skip
-    return pd.DataFrame(rows, columns=["algo", "dataset", "seed", "folder", *METRICS, "n_evaluations"])
+                     "best": scores.max(), "n_evaluations": len(scores), **final})  # fmt: skip
+    return pd.DataFrame(rows, columns=["algo", "dataset", "seed", "folder", *METRICS, "n_evaluations", *DIAGNOSTICS.values()])
 
 
 def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
@@ -55,6 +81,18 @@ def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
                 rows.append({"algo": algo, "dataset": dataset, "metric": metric, "mean": values.mean(),
                              "std": values.std(), "n_seeds": len(values)})  # fmt: skip
     return pd.DataFrame(rows)
+
+
+def diagnostics_table(runs: pd.DataFrame) -> str:
+    """
+    :param runs: Output of :func:`run_table`
+    :return: A markdown table of the final mean Q and entropy coefficient (mean over seeds) per algo and dataset
+    """
+    means = runs.groupby(["algo", "dataset"], sort=False)[list(DIAGNOSTICS.values())].mean()
+    lines = ["| algo | dataset | final mean Q | final ent_coef |", "|---|---|---|---|"]
+    for (algo, dataset), row in means.iterrows():
+        lines.append(f"| {algo} | {dataset} | {row['final_mean_q']:.4g} | {row['final_ent_coef']:.3g} |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown_table(summary: pd.DataFrame) -> str:
@@ -88,21 +126,54 @@ def plot_learning_curves(runs: pd.DataFrame, path: Path) -> None:
     figure = Figure(figsize=(5 * n_columns, 3.5 * n_rows))
     axes = figure.subplots(n_rows, n_columns, squeeze=False)
     for axis, dataset in zip(axes.flat, datasets, strict=False):
-        for algo, group in runs[runs["dataset"] == dataset].groupby("algo", sort=False):
-            curves = [learning_curve(Path(folder)) for folder in group["folder"]]
-            length = min(len(scores) for _, scores in curves)
-            steps = curves[0][0][:length]
-            scores = np.stack([scores[:length] for _, scores in curves])
-            mean, std = scores.mean(axis=0), scores.std(axis=0)
-            axis.plot(steps, mean, label=f"{algo} ({len(curves)} seeds)")
-            axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
-        axis.set_title(dataset, fontsize=10)
-        axis.set_xlabel("gradient steps")
-        axis.set_ylabel("normalized score")
-        axis.legend(fontsize=8)
+        _plot_dataset(axis, runs[runs["dataset"] == dataset], dataset)
     for axis in list(axes.flat)[len(datasets) :]:
         axis.set_visible(False)
     figure.tight_layout()
-    tmp_path = path.with_name(f".tmp-{path.name}")
-    figure.savefig(tmp_path, format="png", dpi=100)
-    tmp_path.replace(path)
+    with atomic_path(path) as partial:
+        figure.savefig(partial, format="png", dpi=100)
+
+
+def plot_diagnostics(runs: pd.DataFrame, path: Path) -> None:
+    """
+    One column per dataset: the mean Q (top) and the entropy coefficient (bottom, log scale) against gradient
+    steps, one line per run, coloured by algorithm.
+
+    :param runs: Output of :func:`run_table`
+    :param path: The PNG file to write
+    """
+    datasets = list(dict.fromkeys(runs["dataset"]))
+    figure = Figure(figsize=(4.5 * len(datasets), 6.5))
+    axes = figure.subplots(2, len(datasets), squeeze=False)
+    colours = {algo: f"C{index}" for index, algo in enumerate(dict.fromkeys(runs["algo"]))}
+    for column, dataset in enumerate(datasets):
+        for row in runs[runs["dataset"] == dataset].itertuples():
+            curves = training_curves(Path(row.folder))
+            for axis, name in zip(axes[:, column], DIAGNOSTICS, strict=True):
+                axis.plot(curves["step"], curves[name], color=colours[row.algo], alpha=0.7, linewidth=1,
+                          label=f"{row.algo}" if row.seed == runs["seed"].min() else None)  # fmt: skip
+        axes[0, column].set_title(dataset, fontsize=10)
+        axes[0, column].set_ylabel("mean Q")
+        axes[1, column].set_ylabel("ent_coef")
+        axes[1, column].set_yscale("log")
+        axes[1, column].set_xlabel("gradient steps")
+        axes[0, column].legend(fontsize=7)
+    figure.tight_layout()
+    with atomic_path(path) as partial:
+        figure.savefig(partial, format="png", dpi=100)
+
+
+def _plot_dataset(axis: Axes, runs: pd.DataFrame, dataset: str) -> None:
+    """The learning curves of one dataset: mean normalized score across seeds with a +- std band, per algorithm."""
+    for algo, group in runs.groupby("algo", sort=False):
+        curves = [learning_curve(Path(folder)) for folder in group["folder"]]
+        length = min(len(scores) for _, scores in curves)
+        steps = curves[0][0][:length]
+        scores = np.stack([scores[:length] for _, scores in curves])
+        mean, std = scores.mean(axis=0), scores.std(axis=0)
+        axis.plot(steps, mean, label=f"{algo} ({len(curves)} seeds)")
+        axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
+    axis.set_title(dataset, fontsize=10)
+    axis.set_xlabel("gradient steps")
+    axis.set_ylabel("normalized score")
+    axis.legend(fontsize=8)

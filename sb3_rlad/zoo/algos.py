@@ -18,6 +18,10 @@ from sb3_rlad.td3_bc import TD3BC
 # A new offline algorithm joins the CLIs with one line here and a zoo_configs/<name>.yml file.
 ALGOS: dict[str, type[OfflineAlgorithm]] = {
     "rlad_sac": RLADSAC,
+    # The RLAD paper's form (loss weights only) and the published relatives, as RLAD configurations
+    "rlad_sac_paper": RLADSAC,
+    "spot": RLADTD3,
+    "sac_rnd": RLADSAC,
     "rlad_td3": RLADTD3,
     "rlad_tqc": RLADTQC,
     "rlad_crossq": RLADCrossQ,
