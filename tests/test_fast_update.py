@@ -13,6 +13,7 @@ from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
+from sb3_rlad.rlad_tqc import RLADTQC
 from sb3_rlad.td3_bc import TD3BC
 
 from helpers import DETECTOR_FIT, SMALL_SVDD, Bandit, bandit_dataset, small_net
@@ -162,11 +163,12 @@ def test_auto_compiles_long_runs_only(pendulum: OfflineReplayBuffer, svdd: DeepS
         RLADSAC("MlpPolicy", dataset=pendulum, detector=svdd, device="cpu", policy_kwargs=sgd, compile_update=True)
 
 
-@pytest.mark.parametrize("algo", [RLADTD3, TD3BC])
-def test_compiled_td3_update_is_the_eager_update(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, algo: type) -> None:
-    """Both graphs (with and without the delayed actor update) against the eager step, RLAD weights included."""
-    kwargs: dict[str, Any] = {"detector": svdd} if algo is RLADTD3 else {}
-    settings = {"batch_size": 64, "seed": 0, "device": "cpu", "policy_kwargs": small_net(), **kwargs}
+@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC])
+def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, algo: type) -> None:
+    """TD3's two graphs (with and without the delayed actor update) and TQC's, against the eager step."""
+    kwargs: dict[str, Any] = {} if algo is TD3BC else {"detector": svdd, "actor_penalty": 0.5, "target_penalty": 0.5}
+    net = small_net(n_quantiles=5) if algo is RLADTQC else small_net()
+    settings = {"batch_size": 64, "seed": 0, "device": "cpu", "policy_kwargs": net, **kwargs}
     eager = algo("MlpPolicy", dataset=pendulum, compile_update=False, **settings)
     compiled = algo("MlpPolicy", dataset=pendulum, compile_update=True, **settings)
     for model in (eager, compiled):

@@ -1,33 +1,20 @@
 from typing import Any, ClassVar, TypeVar
 
-import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.sac.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
-from sb3_rlad.common.distributions import actor_log_prob
-from sb3_rlad.common.entropy import current_ent_coef
-from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, descend
-from sb3_rlad.common.losses import weighted_ensemble_mse
-from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.soft_actor_critic import SoftActorCritic
 
 SelfOfflineSAC = TypeVar("SelfOfflineSAC", bound="OfflineSAC")
-Optimizer = FunctionalAdam | AdamTensors
 
 
-class OfflineSAC(OfflineAlgorithm, SAC):
+class OfflineSAC(SoftActorCritic, SAC):
     """
     Soft Actor-Critic (https://arxiv.org/abs/1801.01290) trained purely offline: SB3's SAC update on batches of
     the dataset, parameter for parameter (with ``fused_optimizers=False``, bit for bit; the fused optimizers
-    are equal within float rounding). ``target_update_interval`` counts gradient steps over the whole run.
-
-    The update is written once, in :meth:`_update`, with three hooks a subclass changes (the target, the
-    critic loss, the actor loss); ``compile_update`` runs that same function compiled: the entropy-coefficient,
-    critic and actor updates as one graph (``torch.autograd.grad`` and Adam written with ``_foreach`` ops on the
-    optimizers' own state; the batch and the policy's Gaussian noise are drawn outside it, from the same random
-    stream as the eager step), about 1.5-2x faster on CPU. Overridden loss hooks must be traceable (no optimizer
-    steps or Python state inside them).
+    are equal within float rounding). The update is :class:`~sb3_rlad.common.soft_actor_critic.SoftActorCritic`'s
+    (its hooks are SAC's own), compiled with ``compile_update``.
 
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, ...)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
@@ -43,147 +30,6 @@ class OfflineSAC(OfflineAlgorithm, SAC):
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
-    compilable = True
-
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        self._actor_adam = FunctionalAdam(self.actor.optimizer)
-        self._critic_adam = FunctionalAdam(self.critic.optimizer)
-        self._ent_coef_adam = None if self.ent_coef_optimizer is None else FunctionalAdam(self.ent_coef_optimizer)
-        self._adam_tensors: list[AdamTensors | None] = []
-
-    def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "_actor_adam",
-            "_critic_adam",
-            "_ent_coef_adam",
-            "_adam_tensors",
-        ]
-
-    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        # The optimizers' tensors and learning rates (set by the schedule at the start of train()) for this call
-        self._adam_tensors = []
-        super().train(gradient_steps, batch_size)
-
-    def _gradient_step(self, data: ReplayBufferSamples) -> None:
-        if self._compiled_update is None:
-            if self.use_sde:
-                self.actor.reset_noise()
-            losses, q_values = self._update(data, None, None, self._actor_adam, self._critic_adam, self._ent_coef_adam)
-        else:
-            if not self._adam_tensors:
-                adams = [self._actor_adam, self._critic_adam, self._ent_coef_adam]
-                self._adam_tensors = [None if adam is None else adam.tensors() for adam in adams]
-            # Drawn here in the eager step's order, so that the compiled graph uses the same random numbers
-            noise = th.empty_like(data.actions).normal_()
-            next_noise = th.empty_like(data.actions).normal_()
-            losses, q_values = self._compiled_update(data, noise, next_noise, *self._adam_tensors)
-        if self._n_updates % self.target_update_interval == 0:
-            self.update_targets()
-        self._n_updates += 1
-        self.record_update(losses, q_values)
-
-    def _update(
-        self,
-        data: ReplayBufferSamples,
-        noise: th.Tensor | None,
-        next_noise: th.Tensor | None,
-        actor_optimizer: Optimizer,
-        critic_optimizer: Optimizer,
-        ent_coef_optimizer: Optimizer | None,
-    ) -> tuple[dict[str, th.Tensor], th.Tensor]:
-        """
-        The entropy-coefficient, critic and actor updates of one batch (SB3's ``SAC.train()`` order).
-
-        :param data: The batch
-        :param noise: Standard normal draws of the policy's actions at s (None: drawn here)
-        :param next_noise: The same at s'
-        :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
-        :param critic_optimizer: The critic's optimizer
-        :param ent_coef_optimizer: The entropy coefficient's optimizer; None when the coefficient is fixed
-        :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
-        """
-        actions_pi, log_prob = actor_log_prob(self.actor, data.observations, noise)
-        ent_coef = current_ent_coef(self)
-        losses: dict[str, th.Tensor] = {}
-        if ent_coef_optimizer is not None:
-            assert self.log_ent_coef is not None
-            ent_coef_loss = -(self.log_ent_coef * (log_prob + float(self.target_entropy)).detach()).mean()
-            descend(ent_coef_loss, ent_coef_optimizer)
-            losses["ent_coef_loss"] = ent_coef_loss.detach()
-
-        with th.no_grad():
-            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
-            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
-            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef, target_penalty)
-
-        current_q_values = self.critic(data.observations, data.actions)
-        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
-        descend(critic_loss, critic_optimizer)
-        actor_loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
-        descend(actor_loss, actor_optimizer)
-        losses.update(critic_loss=critic_loss.detach(), actor_loss=actor_loss.detach(), ent_coef=ent_coef.mean())
-        losses.update({name: value.detach() for name, value in critic_logs.items()})
-        return losses, th.cat(current_q_values, dim=1).detach()
-
-    def _target_q_values(
-        self,
-        data: ReplayBufferSamples,
-        next_actions: th.Tensor,
-        next_log_prob: th.Tensor,
-        ent_coef: th.Tensor,
-        target_penalty: th.Tensor | None,
-    ) -> th.Tensor:
-        """
-        :param data: The batch
-        :param next_actions: a' ~ pi(s'), shape (batch, action_dim)
-        :param next_log_prob: ``log pi(a'|s')``, shape (batch, 1)
-        :param ent_coef: The entropy coefficient of this update
-        :param target_penalty: A penalty of the bootstrapped values of shape (batch, 1), or None
-        :return: The soft Bellman target ``r + gamma (1 - d) (min_j Qtarget_j(s', a') - alpha log pi(a'|s') - penalty)``
-        """
-        next_q_values, _ = th.min(th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
-        next_q_values = next_q_values - ent_coef * next_log_prob
-        if target_penalty is not None:
-            next_q_values = next_q_values - target_penalty
-        return data.rewards + (1 - data.dones) * self.gamma * next_q_values
-
-    def _critic_loss(
-        self,
-        data: ReplayBufferSamples,
-        current_q_values: tuple[th.Tensor, ...],
-        target_q_values: th.Tensor,
-        weights: th.Tensor | None,
-    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """
-        :param data: The batch
-        :param current_q_values: Every critic's Q(s, a) of the batch, each of shape (batch, 1)
-        :param target_q_values: The Bellman targets, shape (batch, 1)
-        :param weights: Per-sample weights of the squared errors, or None
-        :return: The critic loss ``1/2 sum_j mean_b[w_b (Q_j(s_b, a_b) - y_b)^2]`` and extra statistics to log (none)
-        """
-        critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)
-        return critic_loss, {}
-
-    def _actor_loss(
-        self,
-        data: ReplayBufferSamples,
-        actions_pi: th.Tensor,
-        log_prob: th.Tensor,
-        ent_coef: th.Tensor,
-        weights: th.Tensor | None,
-    ) -> th.Tensor:
-        """
-        :param data: The batch
-        :param actions_pi: a~ ~ pi(s), reparametrized, shape (batch, action_dim)
-        :param log_prob: log pi(a~|s), shape (batch, 1)
-        :param ent_coef: The entropy coefficient of this update
-        :param weights: The per-sample weights of the critic loss, or None
-        :return: The actor loss on ``alpha log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b)`` (:meth:`actor_objective`)
-        """
-        min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
-        return self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
 
     def learn(
         self: SelfOfflineSAC,

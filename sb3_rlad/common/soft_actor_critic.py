@@ -1,0 +1,189 @@
+"""The soft actor-critic update (SAC, TQC) on the offline loop, written once for the eager and the compiled step."""
+
+from typing import Any
+
+import torch as th
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+
+from sb3_rlad.common.distributions import actor_log_prob
+from sb3_rlad.common.entropy import current_ent_coef
+from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, descend
+from sb3_rlad.common.losses import weighted_ensemble_mse
+from sb3_rlad.common.offline import OfflineAlgorithm
+
+Optimizer = FunctionalAdam | AdamTensors
+
+
+class SoftActorCritic(OfflineAlgorithm):
+    """
+    Mixin of the soft actor-critic hosts trained offline (SAC, TQC): the one update of the family, in
+    :meth:`_update` (SB3's ``SAC.train()`` order: the entropy coefficient, the critic, then the actor), with the
+    hooks a host or a subclass changes: the target (:meth:`_target_q_values`), the critic loss
+    (:meth:`_critic_loss`), the actor loss (:meth:`_actor_loss`) and the Q-values it reports
+    (:meth:`_q_statistics`). ``compile_update`` runs that same function compiled: the three updates as one graph
+    (``torch.autograd.grad`` and Adam written with ``_foreach`` ops on the optimizers' own state; the batch and
+    the policy's Gaussian noise are drawn outside it, from the same random stream as the eager step), about
+    1.5-2x faster on CPU. Overridden hooks must be traceable (no optimizer steps or Python state inside them).
+    ``target_update_interval`` counts gradient steps over the whole run.
+
+    Put it first in the bases: ``class OfflineSAC(SoftActorCritic, SAC)``.
+    """
+
+    compilable = True
+
+    # Set by the host's _setup_model()
+    actor: Any
+    ent_coef_optimizer: th.optim.Adam | None
+    log_ent_coef: th.Tensor | None
+    ent_coef_tensor: th.Tensor
+    target_entropy: Any
+    target_update_interval: int
+    gamma: float
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._actor_adam = FunctionalAdam(self.actor.optimizer)
+        self._critic_adam = FunctionalAdam(self.critic.optimizer)
+        self._ent_coef_adam = None if self.ent_coef_optimizer is None else FunctionalAdam(self.ent_coef_optimizer)
+        self._adam_tensors: list[AdamTensors | None] = []
+
+    def _excluded_save_params(self) -> list[str]:
+        return [
+            *super()._excluded_save_params(),
+            "_actor_adam",
+            "_critic_adam",
+            "_ent_coef_adam",
+            "_adam_tensors",
+        ]
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        # The optimizers' tensors and learning rates (set by the schedule at the start of train()) for this call
+        self._adam_tensors = []
+        super().train(gradient_steps, batch_size)
+
+    def _gradient_step(self, data: ReplayBufferSamples) -> None:
+        if self._compiled_update is None:
+            if self.use_sde:
+                self.actor.reset_noise()
+            losses, q_values = self._update(data, None, None, self._actor_adam, self._critic_adam, self._ent_coef_adam)
+        else:
+            if not self._adam_tensors:
+                adams = [self._actor_adam, self._critic_adam, self._ent_coef_adam]
+                self._adam_tensors = [None if adam is None else adam.tensors() for adam in adams]
+            # Drawn here in the eager step's order, so that the compiled graph uses the same random numbers
+            noise = th.empty_like(data.actions).normal_()
+            next_noise = th.empty_like(data.actions).normal_()
+            losses, q_values = self._compiled_update(data, noise, next_noise, *self._adam_tensors)
+        if self._n_updates % self.target_update_interval == 0:
+            self.update_targets()
+        self._n_updates += 1
+        self.record_update(losses, q_values)
+
+    def _update(
+        self,
+        data: ReplayBufferSamples,
+        noise: th.Tensor | None,
+        next_noise: th.Tensor | None,
+        actor_optimizer: Optimizer,
+        critic_optimizer: Optimizer,
+        ent_coef_optimizer: Optimizer | None,
+    ) -> tuple[dict[str, th.Tensor], th.Tensor]:
+        """
+        The entropy-coefficient, critic and actor updates of one batch (SB3's ``SAC.train()`` order).
+
+        :param data: The batch
+        :param noise: Standard normal draws of the policy's actions at s (None: drawn here)
+        :param next_noise: The same at s'
+        :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
+        :param critic_optimizer: The critic's optimizer
+        :param ent_coef_optimizer: The entropy coefficient's optimizer; None when the coefficient is fixed
+        :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
+        """
+        actions_pi, log_prob = actor_log_prob(self.actor, data.observations, noise)
+        ent_coef = current_ent_coef(self)
+        losses: dict[str, th.Tensor] = {}
+        if ent_coef_optimizer is not None:
+            assert self.log_ent_coef is not None
+            ent_coef_loss = -(self.log_ent_coef * (log_prob + float(self.target_entropy)).detach()).mean()
+            descend(ent_coef_loss, ent_coef_optimizer)
+            losses["ent_coef_loss"] = ent_coef_loss.detach()
+
+        with th.no_grad():
+            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
+            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef, target_penalty)
+
+        current_q_values = self.critic(data.observations, data.actions)
+        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
+        descend(critic_loss, critic_optimizer)
+        actor_loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
+        descend(actor_loss, actor_optimizer)
+        losses.update(critic_loss=critic_loss.detach(), actor_loss=actor_loss.detach(), ent_coef=ent_coef.mean())
+        losses.update({name: value.detach() for name, value in critic_logs.items()})
+        return losses, self._q_statistics(current_q_values).detach()
+
+    def _q_statistics(self, current_q_values: Any) -> th.Tensor:
+        """
+        :param current_q_values: The critic's output at the batch's (s, a)
+        :return: The Q-values the logs and the divergence guard watch: every critic's, shape (batch, n_critics)
+        """
+        return th.cat(current_q_values, dim=1)
+
+    def _target_q_values(
+        self,
+        data: ReplayBufferSamples,
+        next_actions: th.Tensor,
+        next_log_prob: th.Tensor,
+        ent_coef: th.Tensor,
+        target_penalty: th.Tensor | None,
+    ) -> th.Tensor:
+        """
+        :param data: The batch
+        :param next_actions: a' ~ pi(s'), shape (batch, action_dim)
+        :param next_log_prob: ``log pi(a'|s')``, shape (batch, 1)
+        :param ent_coef: The entropy coefficient of this update
+        :param target_penalty: A penalty of the bootstrapped values of shape (batch, 1), or None
+        :return: The soft Bellman target ``r + gamma (1 - d) (min_j Qtarget_j(s', a') - alpha log pi(a'|s') - penalty)``
+        """
+        next_q_values, _ = th.min(th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
+        next_q_values = next_q_values - ent_coef * next_log_prob
+        if target_penalty is not None:
+            next_q_values = next_q_values - target_penalty
+        return data.rewards + (1 - data.dones) * self.gamma * next_q_values
+
+    def _critic_loss(
+        self,
+        data: ReplayBufferSamples,
+        current_q_values: Any,
+        target_q_values: th.Tensor,
+        weights: th.Tensor | None,
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """
+        :param data: The batch
+        :param current_q_values: The critic's output at the batch's (s, a): SAC's, every critic's Q(s, a), each of
+            shape (batch, 1)
+        :param target_q_values: The Bellman targets, shape (batch, 1)
+        :param weights: Per-sample weights of the squared errors, or None
+        :return: The critic loss ``1/2 sum_j mean_b[w_b (Q_j(s_b, a_b) - y_b)^2]`` and extra statistics to log (none)
+        """
+        critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)
+        return critic_loss, {}
+
+    def _actor_loss(
+        self,
+        data: ReplayBufferSamples,
+        actions_pi: th.Tensor,
+        log_prob: th.Tensor,
+        ent_coef: th.Tensor,
+        weights: th.Tensor | None,
+    ) -> th.Tensor:
+        """
+        :param data: The batch
+        :param actions_pi: a~ ~ pi(s), reparametrized, shape (batch, action_dim)
+        :param log_prob: log pi(a~|s), shape (batch, 1)
+        :param ent_coef: The entropy coefficient of this update
+        :param weights: The per-sample weights of the critic loss, or None
+        :return: The actor loss on ``alpha log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b)`` (:meth:`actor_objective`)
+        """
+        min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
+        return self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)

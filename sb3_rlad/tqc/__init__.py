@@ -1,0 +1,3 @@
+from sb3_rlad.tqc.tqc import OfflineTQC, quantile_huber_losses
+
+__all__ = ["OfflineTQC", "quantile_huber_losses"]
