@@ -16,6 +16,8 @@ from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.rlad import detector_path
 from sb3_rlad.rlad_sac import RLADSAC
+from sb3_rlad.sac import OfflineSAC
+from sb3_rlad.td3 import OfflineTD3
 
 from helpers import DETECTOR_FIT, SMALL_SVDD, RecordingDetector, small_net
 
@@ -147,6 +149,16 @@ def test_divergence_guard_names_step_and_quantity(pendulum: OfflineReplayBuffer,
     with pytest.raises(DivergenceError):
         nan_weights.save(tmp_path / "diverged.zip")
     assert not (tmp_path / "diverged.zip").exists()
+
+
+@pytest.mark.parametrize("algo", [OfflineSAC, OfflineTD3])
+def test_learn_checks_divergence_when_it_returns(pendulum: OfflineReplayBuffer, algo: type) -> None:
+    """A run shorter than the check interval still stops with a DivergenceError, not with NaN parameters."""
+    model = algo("MlpPolicy", dataset=pendulum, batch_size=64, seed=0, device="cpu", policy_kwargs=small_net(),
+                 max_abs_q=1e-9, divergence_check_interval=100)  # fmt: skip
+    with pytest.raises(DivergenceError, match=f"{algo.__name__} diverged at gradient step 1"):
+        model.learn(90)
+    assert model._n_updates == 90
 
 
 def test_update_statistics_are_logged(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, tmp_path: Path) -> None:
