@@ -1,0 +1,90 @@
+"""
+The penalty sweep behind the recommended RLAD setting: the actor and target penalty strengths, the entropy
+coefficient, the detector and the host, each setting as ``-params`` overrides of a zoo algorithm.
+
+Usage::
+
+    MINARI_DATASETS_PATH=/path/to/datasets python benchmarks/penalty_sweep.py [--settings NAME,NAME] \\
+        [--datasets mini-d4rl/hopper/medium-v0,mini-d4rl/halfcheetah/medium-replay-v0] [--seeds 0] [-n 30000]
+
+A thin caller of ``python -m sb3_rlad.benchmark`` (one log folder per setting under ``--log-folder``, finished
+runs skipped, interrupted ones resumed), then one table of every setting: ``sweep.csv`` and ``sweep.md`` with the
+last and best normalized scores and each run's final mean Q and entropy coefficient.
+"""
+
+import argparse
+import contextlib
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from sb3_rlad import benchmark
+from sb3_rlad.common.files import write_text
+
+RESULTS = Path(__file__).parent / "results" / "penalty_sweep"
+# The score is ActionDensity's on atanh(a) unless a setting names another detector; no loss weights
+DENSITY = ["detector:action_density", "detector_kwargs:dict(atanh_actions=True)", "weight_fn:none"]
+SETTINGS: dict[str, tuple[str, list[str]]] = {
+    "sac_actor0.1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05"]),
+    "sac_actor0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.3", "target_penalty:0", "ent_coef:0.05"]),
+    "sac_actor1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05"]),
+    "sac_actor1_ent_auto": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:auto"]),
+    "sac_actor1_target0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0.3", "ent_coef:0.05"]),
+    "td3_actor0.03": ("rlad_td3", [*DENSITY, "actor_penalty:0.03", "target_penalty:0"]),
+    "td3_actor0.1": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0"]),
+    "td3_actor0.3": ("rlad_td3", [*DENSITY, "actor_penalty:0.3", "target_penalty:0"]),
+    "td3_actor1": ("rlad_td3", [*DENSITY, "actor_penalty:1", "target_penalty:0"]),
+    "td3_actor0.1_target0.03": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0.03"]),
+    "td3_vae_actor0.1": (
+        "rlad_td3",
+        ["detector:vae", "detector_kwargs:dict(atanh_actions=True, n_samples=1)", "weight_fn:none", "actor_penalty:0.1"],
+    ),
+    "td3_rnd_actor0.1": (
+        "rlad_td3",
+        ["detector:rnd", "detector_kwargs:dict(atanh_actions=True)", "weight_fn:none", "actor_penalty:0.1"],
+    ),
+}
+DATASETS = "mini-d4rl/hopper/medium-v0,mini-d4rl/halfcheetah/medium-replay-v0"
+
+
+def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
+    """
+    :param argv: Command-line arguments (default: ``sys.argv[1:]``)
+    :return: One row per setting and dataset
+    """
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated names of SETTINGS")
+    parser.add_argument("--datasets", default=DATASETS, help=f"comma-separated dataset ids (default {DATASETS})")
+    parser.add_argument("--seeds", default="0", help="seeds (default 0)")
+    parser.add_argument("-n", "--n-timesteps", type=int, default=30_000, help="gradient steps per run (default 30,000)")
+    parser.add_argument("--eval-freq", type=int, default=5000, help="gradient steps between evaluations (default 5,000)")
+    parser.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation (default 10)")
+    parser.add_argument("--max-workers", type=int, default=2, help="runs at a time (default 2)")
+    parser.add_argument("-f", "--log-folder", type=Path, default=RESULTS, help=f"log folder (default {RESULTS})")
+    args = parser.parse_args(argv)
+    tables = []
+    for name in args.settings.split(","):
+        algo, overrides = SETTINGS[name]
+        folder = args.log_folder / name
+        # A failed (diverged) run is named by the runner, which then exits; the table says which runs finished
+        with contextlib.suppress(SystemExit):
+            benchmark.main(["--algos", algo, "--datasets", args.datasets, "--seeds", args.seeds, "-n", str(args.n_timesteps),
+                            "-f", str(folder), "--max-workers", str(args.max_workers), "--eval-freq", str(args.eval_freq),
+                            "--eval-episodes", str(args.eval_episodes), "-params", *overrides])  # fmt: skip
+        runs = folder / "benchmark" / "runs.csv"
+        if runs.is_file():
+            tables.append(pd.read_csv(runs).assign(setting=name))
+    table = pd.concat(tables, ignore_index=True)
+    columns = ["setting", "dataset", "seed", "last", "best", "final_mean_q", "final_ent_coef"]
+    write_text(args.log_folder / "sweep.csv", table[columns].to_csv(index=False))
+    lines = ["| setting | dataset | seed | last | best | final mean Q | final ent_coef |", "|---|---|---|---|---|---|---|"]
+    lines += [f"| {row.setting} | {row.dataset} | {row.seed} | {row.last:.1f} | {row.best:.1f} | {row.final_mean_q:.4g} | "
+              f"{row.final_ent_coef:.3g} |" for row in table.itertuples()]  # fmt: skip
+    write_text(args.log_folder / "sweep.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return table
+
+
+if __name__ == "__main__":
+    main()
