@@ -1,13 +1,15 @@
 """
-Gradient steps per second of SB3's SAC and of RLADSAC, on the same data and network sizes.
+Gradient steps per second of SB3's SAC and of every offline algorithm here (eager, and compiled where the
+algorithm has the path), on the same data and network sizes.
 
-Usage: ``MINARI_DATASETS_PATH=../shared/datasets python benchmarks/throughput.py [--threads 1] [--steps 500]``
+Usage: ``MINARI_DATASETS_PATH=/path/to/datasets python benchmarks/throughput.py [--threads 1] [--steps 500]``
 
 Batch 256, 256x256 MLPs, HalfCheetah shapes (17-dim observations, 6-dim actions): the
 ``mini-d4rl/halfcheetah/medium-v0`` dataset when it is there, else random data of the same shapes.
-Every variant runs ``train(gradient_steps=steps)`` in one call after a warm-up, ``--repeats`` times
-interleaved; the table shows the median, and the warm-up's time (for ``compile_update=True`` variants
-mostly the compilation). Writes ``benchmarks/results/throughput_<threads>threads.json``.
+Every variant runs ``train(gradient_steps=steps)`` in one call after a warm-up of 50 steps, ``--repeats`` times
+interleaved; the table shows the median, and the warm-up's time (for the compiled variants mostly the
+compilation: run it with an empty ``TORCHINDUCTOR_CACHE_DIR`` for the cold compile time, then again for the
+warm one). Writes ``benchmarks/results/throughput_<threads>threads.json``.
 """
 
 import argparse
@@ -18,6 +20,7 @@ import time
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import minari
 import numpy as np
@@ -26,10 +29,24 @@ from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 
-from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad import (
+    BC,
+    BEAR,
+    CQL,
+    IQL,
+    RLADSAC,
+    RLADTD3,
+    RLADTQC,
+    TD3BC,
+    OfflineReplayBuffer,
+    OfflineSAC,
+    OfflineTD3,
+    RLADCrossQ,
+)
 from sb3_rlad.common.files import write_text
-from sb3_rlad.detectors import DAGMM, DeepSVDD
-from sb3_rlad.rlad_sac import RLADSAC
+from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.detectors import DAGMM, ActionDensity, DeepSVDD
+from sb3_rlad.tqc import OfflineTQC
 
 DATASET_ID = "mini-d4rl/halfcheetah/medium-v0"
 RESULTS = Path(__file__).parent / "results"
@@ -60,23 +77,36 @@ def load_data() -> OfflineReplayBuffer:
 
 
 def make_variants(buffer: OfflineReplayBuffer) -> dict[str, Callable[[int], None]]:
-    """Each variant: a function doing n gradient steps."""
+    """Each variant: a function doing n gradient steps (eager, then compiled where the algorithm has the path)."""
     sac = SAC("MlpPolicy", buffer.make_env(), batch_size=BATCH_SIZE, policy_kwargs=dict(POLICY_KWARGS), seed=0, device="cpu")
     sac.replay_buffer = buffer
     sac.set_logger(configure(None, []))
     variants: dict[str, Callable[[int], None]] = {"SB3 SAC.train()": partial(sac.train, batch_size=BATCH_SIZE)}
-    detectors = {
-        "deep_svdd": DeepSVDD().fit(buffer, epochs=1, seed=0, device="cpu"),
-        "dagmm": DAGMM().fit(buffer, epochs=1, seed=0, device="cpu"),
+    svdd = DeepSVDD().fit(buffer, epochs=1, seed=0, device="cpu")
+    density = ActionDensity(atanh_actions=True).fit(buffer, epochs=1, seed=0, device="cpu")
+    penalties = {"detector": density, "weight_fn": "none", "actor_penalty": 0.1, "target_penalty": 0.1}
+    settings: dict[str, tuple[type[OfflineAlgorithm], dict[str, Any]]] = {
+        "OfflineSAC": (OfflineSAC, {}),
+        "RLADSAC deep_svdd (paper weights)": (RLADSAC, {"detector": svdd}),
+        "RLADSAC dagmm (paper weights)": (RLADSAC, {"detector": DAGMM().fit(buffer, epochs=1, seed=0, device="cpu")}),
+        "RLADSAC action_density penalties": (RLADSAC, penalties),
+        "OfflineTD3": (OfflineTD3, {}),
+        "RLADTD3 action_density penalties": (RLADTD3, penalties),
+        "TD3BC": (TD3BC, {}),
+        "OfflineTQC": (OfflineTQC, {"policy_kwargs": {**POLICY_KWARGS, "n_quantiles": 25}}),
+        "RLADTQC action_density penalties": (RLADTQC, {**penalties, "policy_kwargs": {**POLICY_KWARGS, "n_quantiles": 25}}),
+        "RLADCrossQ deep_svdd": (RLADCrossQ, {"detector": svdd, "policy_kwargs": {}}),
+        "BC": (BC, {}),
+        "IQL": (IQL, {}),
+        "CQL": (CQL, {}),
+        "BEAR": (BEAR, {"warmup_steps": 0}),
     }
-    settings: dict[str, dict] = {"RLADSAC weight_fn='none'": {"weight_fn": "none"}}
-    settings |= {f"RLADSAC {name}": {"detector": detector} for name, detector in detectors.items()}
-    settings |= {f"{label}, compile_update": {**kwargs, "compile_update": True} for label, kwargs in settings.items()}
-    for label, kwargs in settings.items():
-        model = RLADSAC("MlpPolicy", dataset=buffer, batch_size=BATCH_SIZE, policy_kwargs=dict(POLICY_KWARGS), seed=0,
-                        device="cpu", **kwargs)  # fmt: skip
-        model.set_logger(configure(None, []))
-        variants[label] = partial(model.train, batch_size=BATCH_SIZE)
+    for label, (algo, kwargs) in settings.items():
+        for compiled in (False, True) if algo.compilable else (False,):
+            model = algo("MlpPolicy", dataset=buffer, batch_size=BATCH_SIZE, seed=0, device="cpu",
+                         compile_update=compiled, **{"policy_kwargs": dict(POLICY_KWARGS), **kwargs})  # fmt: skip
+            model.set_logger(configure(None, []))
+            variants[f"{label}{', compiled' if compiled else ''}"] = partial(model.train, batch_size=BATCH_SIZE)
     return variants
 
 
@@ -103,12 +133,11 @@ def main() -> None:
             timings[label].append(args.steps / (time.perf_counter() - start))
 
     baseline = statistics.median(timings["SB3 SAC.train()"])
-    unweighted = statistics.median(timings["RLADSAC weight_fn='none'"])
     rows = []
     for label, values in timings.items():
         speed = statistics.median(values)
-        rows.append({"variant": label, "steps_per_s": round(speed, 1), "vs_sb3_sac": round(speed / baseline, 2),
-                     "vs_rlad_none": round(speed / unweighted, 2), "warmup_s": round(warmup_seconds[label], 1)})  # fmt: skip
+        rows.append({"variant": label, "steps_per_s": round(speed, 1), "ms_per_step": round(1000 / speed, 2),
+                     "vs_sb3_sac": round(speed / baseline, 2), "warmup_s": round(warmup_seconds[label], 1)})  # fmt: skip
     result = {
         "dataset": buffer.dataset_name,
         "threads": args.threads,
@@ -122,9 +151,9 @@ def main() -> None:
     write_text(path, json.dumps(result, indent=2))
 
     print(f"{buffer.dataset_name}, batch {BATCH_SIZE}, 256x256, {args.threads} torch thread(s), median of {args.repeats}")
-    print("| variant | steps/s | vs SB3 SAC | vs RLADSAC none | warm-up s |\n|---|---|---|---|---|")
+    print("| variant | steps/s | ms/step | vs SB3 SAC | warm-up s |\n|---|---|---|---|---|")
     for row in rows:
-        print(f"| {row['variant']} | {row['steps_per_s']} | {row['vs_sb3_sac']} | {row['vs_rlad_none']} | {row['warmup_s']} |")
+        print(f"| {row['variant']} | {row['steps_per_s']} | {row['ms_per_step']} | {row['vs_sb3_sac']} | {row['warmup_s']} |")
 
 
 if __name__ == "__main__":
