@@ -11,7 +11,7 @@
 #   256x256 actor / 1024x1024 critics are sb3-contrib's defaults (the CrossQ paper's), not the 256x256 / 3e-4 above.
 # - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
 #   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset.
+# One setting for every dataset (no per-dataset search): an entry differs from 'default' only in its dataset.
 
 default: &rlad-crossq-defaults
   n_timesteps: !!float 1e6
@@ -19,9 +19,15 @@ default: &rlad-crossq-defaults
   learning_rate: !!float 1e-3
   batch_size: 256
   gamma: 0.99
-  # The paper's detector and weight map: Deep SVDD, 1/score capped at 1
-  detector: deep_svdd
-  w_max: 1.0
+  # The recommended RLAD setting of SAC, carried over (not swept on this host; benchmarks/penalty_sweep.py): the
+  # detector's score as an actor penalty, on a behaviour density of atanh(a), without loss weights, and a fixed
+  # entropy coefficient (a learned one grows without bound once the penalty holds the policy narrower than SAC's
+  # target entropy, and the critic's values follow it down). The paper's weights-only form: --algo rlad_sac_paper.
+  detector: action_density
+  detector_kwargs: "dict(atanh_actions=True)"
+  weight_fn: 'none'
+  actor_penalty: 0.3
+  ent_coef: 0.05
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.

@@ -10,7 +10,7 @@
 # - TD3-specific values (policy_delay 2, target_policy_noise 0.2, target_noise_clip 0.5) are TD3's and TD3+BC's.
 # - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
 #   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset.
+# One setting for every dataset (no per-dataset search): an entry differs from 'default' only in its dataset.
 
 default: &rlad-td3-defaults
   n_timesteps: !!float 1e6
@@ -20,9 +20,12 @@ default: &rlad-td3-defaults
   gamma: 0.99
   tau: 0.005
   policy_kwargs: "dict(net_arch=[256, 256])"
-  # The paper's detector and weight map: Deep SVDD, 1/score capped at 1
-  detector: deep_svdd
-  w_max: 1.0
+  # The recommended RLAD setting on TD3 (benchmarks/penalty_sweep.py): the detector's score as an actor penalty
+  # (SPOT's form: the Q term over its batch mean |Q|), on a behaviour density of atanh(a), without loss weights
+  detector: action_density
+  detector_kwargs: "dict(atanh_actions=True)"
+  weight_fn: 'none'
+  actor_penalty: 0.1
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.

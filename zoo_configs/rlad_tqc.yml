@@ -10,7 +10,7 @@
 # - TQC-specific values (25 quantiles x 2 critics, 2 dropped per net) are sb3-contrib's defaults (the TQC paper's).
 # - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
 #   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset.
+# One setting for every dataset (no per-dataset search): an entry differs from 'default' only in its dataset.
 
 default: &rlad-tqc-defaults
   n_timesteps: !!float 1e6
@@ -20,9 +20,15 @@ default: &rlad-tqc-defaults
   gamma: 0.99
   tau: 0.005
   policy_kwargs: "dict(net_arch=[256, 256])"
-  # The paper's detector and weight map: Deep SVDD, 1/score capped at 1
-  detector: deep_svdd
-  w_max: 1.0
+  # The recommended RLAD setting of SAC, carried over (not swept on this host; benchmarks/penalty_sweep.py): the
+  # detector's score as an actor penalty, on a behaviour density of atanh(a), without loss weights, and a fixed
+  # entropy coefficient (a learned one grows without bound once the penalty holds the policy narrower than SAC's
+  # target entropy, and the critic's values follow it down). The paper's weights-only form: --algo rlad_sac_paper.
+  detector: action_density
+  detector_kwargs: "dict(atanh_actions=True)"
+  weight_fn: 'none'
+  actor_penalty: 0.3
+  ent_coef: 0.05
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.
