@@ -388,7 +388,9 @@ class OfflineReplayBuffer(ReplayBuffer):
         :return: The environment
         """
         if self.env_spec is None:
-            raise ValueError(f"Dataset {self.dataset_name} names no environment: pass env_id= when loading it")
+            raise ValueError(
+                f"Dataset {self.dataset_name} names no environment: pass the model an env= (an environment or its id)"
+            )
         env = make_env(self.env_spec, **kwargs)
         if not isinstance(env.observation_space, spaces.Box) or env.observation_space.shape != self.obs_shape:
             env = gym.wrappers.FlattenObservation(env)

@@ -360,7 +360,8 @@ class RLADMixin(OfflineAlgorithm):
 
 
 def _is_file(value: str) -> bool:
-    return value.endswith(".pt") or os.path.isfile(value)
+    """:return: Whether a detector given as text is a file: a registered name never is (a file of that name aside)"""
+    return value not in DETECTOR_REGISTRY and (value.endswith(".pt") or os.path.isfile(value))
 
 
 def _check_penalties(actor_penalty: float, target_penalty: float, target_penalty_clip: float) -> None:
