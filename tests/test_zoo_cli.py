@@ -10,6 +10,7 @@ import yaml
 from sb3_rlad import evaluate, train
 from sb3_rlad.common.overrides import ConfigError, parse_value
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo import experiment
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import ZOO_CONFIGS, resolve_hyperparams
@@ -211,3 +212,11 @@ def test_detector_flags_are_refused_for_baselines() -> None:
         experiment.run_hyperparams(args)
     hyperparams = resolve_hyperparams("iql", PENDULUM_DATASET_ID, None)
     assert not {"detector", "weight_fn", "w_max", "actor_penalty"} & set(hyperparams)
+
+
+@pytest.mark.parametrize("algo", sorted(ALGOS))
+def test_only_rlad_algorithms_carry_the_mixin(algo: str) -> None:
+    """A baseline never inherits RLAD to switch it off: RLADMixin is in the MRO of the RLAD algorithms only."""
+    is_rlad = algo.startswith("rlad_") or algo in ("spot", "sac_rnd")
+    assert issubclass(ALGOS[algo], RLADMixin) == is_rlad
+    assert is_rlad == any(base.__name__.startswith("RLAD") for base in ALGOS[algo].__mro__)
