@@ -101,6 +101,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         compile_update: CompileSetting = "auto",
         **kwargs: Any,
     ):
+        batch_size = kwargs.get("batch_size")
+        if batch_size is not None and not (isinstance(batch_size, int) and batch_size >= 1):
+            raise ValueError(f"batch_size must be a whole number >= 1, got {batch_size!r}")
         if compile_update not in (True, False, "auto"):
             raise ValueError(f"compile_update must be True, False or 'auto', got {compile_update!r}")
         if compile_update is True and not self.compilable:

@@ -751,6 +751,13 @@ def _make_transforms(
         reward_scale = 1000.0 / stats.return_range
     elif isinstance(reward_scale, str):
         raise ValueError(f"reward_scale must be a number or 'return_range', got {reward_scale!r}")
+    for name, value in (("reward_scale", reward_scale), ("reward_bias", reward_bias)):
+        if not np.isfinite(value):
+            raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if normalize_observations and not obs_epsilon > 0:
+        raise ValueError(
+            f"obs_epsilon must be positive (it keeps a constant observation from dividing by 0), got {obs_epsilon!r}"
+        )
     if not normalize_observations:
         return DatasetTransforms(reward_scale=float(reward_scale), reward_bias=float(reward_bias))
     return DatasetTransforms(stats.obs_mean, stats.obs_std + np.float32(obs_epsilon), float(reward_scale), float(reward_bias))

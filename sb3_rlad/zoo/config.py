@@ -148,6 +148,10 @@ def resolve_hyperparams(
     if "n_timesteps" not in entry:
         raise ConfigError(f"Hyperparameter 'n_timesteps' of {algo} on {env_key} is required")
     entry["n_timesteps"] = int(entry["n_timesteps"])
+    if entry["n_timesteps"] <= 0:
+        raise ConfigError(
+            f"'n_timesteps' of {algo} on {env_key} must be a positive number of gradient steps, got {entry['n_timesteps']}"
+        )
     entry.setdefault("dataset", env_key)
     entry.setdefault("dataset_kwargs", {})
     resolved = {**defaults, **entry}

@@ -56,6 +56,10 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
     :return: The run's fully resolved hyperparameters: the zoo entry, ``-params``, the offline flags and the seed
     """
     overrides = dict(args.hyperparams or {})
+    if args.n_timesteps == 0 or args.n_timesteps < -1:
+        raise ConfigError(
+            f"-n/--n-timesteps must be a positive number of gradient steps (or -1: the config's), got {args.n_timesteps}"
+        )
     if args.n_timesteps > 0:
         overrides["n_timesteps"] = args.n_timesteps
     if args.dataset:
