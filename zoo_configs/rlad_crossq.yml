@@ -26,7 +26,7 @@ default: &rlad-crossq-defaults
   detector: action_density
   detector_kwargs: "dict(atanh_actions=True)"
   weight_fn: 'none'
-  actor_penalty: 0.3
+  actor_penalty: 0.1
   ent_coef: 0.05
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===

@@ -25,8 +25,8 @@ default: &sac-rnd-defaults
   # entropy coefficient (a learned one grows without bound once the penalty holds the policy narrow)
   detector: rnd
   weight_fn: 'none'
-  actor_penalty: 1.0
-  target_penalty: 0.3
+  actor_penalty: 0.1
+  target_penalty: 0.1
   ent_coef: 0.05
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===

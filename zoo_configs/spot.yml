@@ -26,7 +26,7 @@ default: &spot-defaults
   detector: vae
   detector_kwargs: "dict(n_samples=1)"
   weight_fn: 'none'
-  actor_penalty: 0.3
+  actor_penalty: 0.1
   dataset_kwargs:
     normalize_observations: true
 
