@@ -61,3 +61,18 @@ def test_a_run_of_no_gradient_steps_is_refused(n_timesteps: str) -> None:
         experiment.run_hyperparams(args)
     with pytest.raises(ConfigError, match=r"'n_timesteps' of rlad_sac on .* must be a positive number of gradient steps"):
         resolve_hyperparams("rlad_sac", PENDULUM_DATASET_ID, None, {"n_timesteps": int(n_timesteps)})
+
+
+def test_actions_outside_the_action_space_are_refused() -> None:
+    dataset = bandit_dataset(noise=0.5, n=100)
+    actions = dataset.actions.numpy().copy()
+    actions[7, 0] = 2.96
+    with pytest.raises(
+        ValueError,
+        match=r"Dataset arrays: 1 actions lie outside the action space \[-1, 1\], the first at row 7, column 0: 2.96",
+    ):
+        OfflineReplayBuffer.from_arrays(
+            observations=dataset.observations.numpy(), actions=actions, rewards=dataset.rewards.numpy().ravel(),
+            next_observations=dataset.next_observations.numpy(), terminations=np.ones(100, bool),
+            truncations=np.zeros(100, bool), observation_space=OBS_SPACE, action_space=ACTION_SPACE, device="cpu",
+        )  # fmt: skip

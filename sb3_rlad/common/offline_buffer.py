@@ -214,7 +214,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.stats = _compute_statistics(data, episode_ends, self._columns)
         self.transforms = _make_transforms(self.stats, **transforms)
         _apply_transforms(data, self.transforms, obs_dim)
-        _scale_actions(data[:, 2 * obs_dim : 2 * obs_dim + action_dim], self.action_space)
+        _scale_actions(data[:, 2 * obs_dim : 2 * obs_dim + action_dim], self.action_space, self.dataset_name)
         self._data = th.from_numpy(data).to(self.device)
 
     # Constructors
@@ -763,9 +763,20 @@ def _make_transforms(
     return DatasetTransforms(stats.obs_mean, stats.obs_std + np.float32(obs_epsilon), float(reward_scale), float(reward_bias))
 
 
-def _scale_actions(actions: np.ndarray, action_space: spaces.Box) -> None:
-    """Rescale ``actions`` in place from the (bounded) action space to [-1, 1], SB3's ``scale_action``."""
+def _scale_actions(actions: np.ndarray, action_space: spaces.Box, dataset_name: str) -> None:
+    """
+    Rescale ``actions`` in place from the (bounded) action space to [-1, 1], SB3's ``scale_action``, after checking
+    that they lie in it (within float32 rounding): a policy trained on them could never reproduce the others.
+    """
     low, high = action_space.low, action_space.high
+    tolerance = 1e-5 * np.maximum(1.0, np.where(np.isfinite(high - low), high - low, 1.0))
+    outside = (actions < low - tolerance) | (actions > high + tolerance)
+    if outside.any():
+        row, column = np.argwhere(outside)[0]
+        raise ValueError(
+            f"Dataset {dataset_name}: {int(outside.sum())} actions lie outside the action space [{low[column]:g}, "
+            f"{high[column]:g}], the first at row {row}, column {column}: {actions[row, column]:g}"
+        )
     bounded = np.all(np.isfinite(low)) and np.all(np.isfinite(high))
     if bounded and not (np.all(low == -1.0) and np.all(high == 1.0)):
         actions[:] = 2.0 * (actions - low) / (high - low) - 1.0
