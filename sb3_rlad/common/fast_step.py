@@ -177,7 +177,11 @@ def gradient_descent(loss: th.Tensor, adam: AdamTensors) -> None:
     adam_update(adam, th.autograd.grad(loss, adam.params))
 
 
-def descend(loss: th.Tensor, optimizer: FunctionalAdam | AdamTensors) -> None:
+# What an update function steps an optimizer with: its FunctionalAdam eagerly, its tensors in a compiled step
+StepOptimizer = FunctionalAdam | AdamTensors
+
+
+def descend(loss: th.Tensor, optimizer: StepOptimizer) -> None:
     """
     One optimizer step on ``loss``, the one convention of the gradient steps: :meth:`FunctionalAdam.descend` in
     the eager step, :func:`gradient_descent` on the optimizer's tensors inside a compiled one.

@@ -13,7 +13,7 @@ from stable_baselines3.common.utils import get_device, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rlad.common.env_util import make_env
-from sb3_rlad.common.fast_step import compile_step, unsupported_reason
+from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, unsupported_reason
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.target_update import TargetUpdater
@@ -144,6 +144,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if self.fused_optimizers:
             self._fuse_optimizers()
         self._reset_update_statistics()
+        self._functional_adams = [None if opt is None else FunctionalAdam(opt) for opt in self._update_optimizers()]
+        self._adam_tensors: list[AdamTensors | None] = []
         self._compiled_update: Any = None
         if self.compile_update is True:
             self._use_compiled_update(True)
@@ -174,6 +176,22 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         """The algorithm's whole update of one batch, as a function of tensors (compilable algorithms)."""
         raise NotImplementedError
 
+    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
+        """:return: The optimizers :meth:`_update` steps, in the order it takes them (None: one that is off)"""
+        return []
+
+    def _step_optimizers(self) -> list[Any]:
+        """
+        :return: What :meth:`_update` steps its optimizers with, in its order: their :class:`FunctionalAdam` in the
+            eager step, their :class:`AdamTensors` in the compiled one (taken once per ``train()`` call, with the
+            learning rates of its schedule); None where :meth:`_update_optimizers` has None
+        """
+        if self._compiled_update is None:
+            return list(self._functional_adams)
+        if not self._adam_tensors:
+            self._adam_tensors = [None if adam is None else adam.tensors() for adam in self._functional_adams]
+        return list(self._adam_tensors)
+
     def set_dataset(self, dataset: DatasetLike) -> None:
         """
         Use ``dataset`` as the model's replay buffer, for instance after :meth:`load`.
@@ -201,6 +219,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self._optimizers())
+        self._adam_tensors = []  # taken again, with this call's learning rates, at the first compiled step
         for _ in range(gradient_steps):
             self._gradient_step(self.dataset.sample(batch_size))
 
@@ -338,6 +357,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             *super()._excluded_save_params(),
             "_target_updaters",
             "_compiled_update",
+            "_functional_adams",
+            "_adam_tensors",
             "_statistic_sums",
             "_statistic_counts",
             "_first_bad_update",

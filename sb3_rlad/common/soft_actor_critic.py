@@ -7,11 +7,9 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef
-from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, descend
+from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
-
-Optimizer = FunctionalAdam | AdamTensors
 
 
 class SoftActorCritic(OfflineAlgorithm):
@@ -40,40 +38,20 @@ class SoftActorCritic(OfflineAlgorithm):
     target_update_interval: int
     gamma: float
 
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        self._actor_adam = FunctionalAdam(self.actor.optimizer)
-        self._critic_adam = FunctionalAdam(self.critic.optimizer)
-        self._ent_coef_adam = None if self.ent_coef_optimizer is None else FunctionalAdam(self.ent_coef_optimizer)
-        self._adam_tensors: list[AdamTensors | None] = []
-
-    def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "_actor_adam",
-            "_critic_adam",
-            "_ent_coef_adam",
-            "_adam_tensors",
-        ]
-
-    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        # The optimizers' tensors and learning rates (set by the schedule at the start of train()) for this call
-        self._adam_tensors = []
-        super().train(gradient_steps, batch_size)
+    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
+        return [self.actor.optimizer, self.critic.optimizer, self.ent_coef_optimizer]
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
+        optimizers = self._step_optimizers()
         if self._compiled_update is None:
             if self.use_sde:
                 self.actor.reset_noise()
-            losses, q_values = self._update(data, None, None, self._actor_adam, self._critic_adam, self._ent_coef_adam)
+            losses, q_values = self._update(data, None, None, *optimizers)
         else:
-            if not self._adam_tensors:
-                adams = [self._actor_adam, self._critic_adam, self._ent_coef_adam]
-                self._adam_tensors = [None if adam is None else adam.tensors() for adam in adams]
             # Drawn here in the eager step's order, so that the compiled graph uses the same random numbers
             noise = th.empty_like(data.actions).normal_()
             next_noise = th.empty_like(data.actions).normal_()
-            losses, q_values = self._compiled_update(data, noise, next_noise, *self._adam_tensors)
+            losses, q_values = self._compiled_update(data, noise, next_noise, *optimizers)
         if self._n_updates % self.target_update_interval == 0:
             self.update_targets()
         self._n_updates += 1
@@ -84,9 +62,9 @@ class SoftActorCritic(OfflineAlgorithm):
         data: ReplayBufferSamples,
         noise: th.Tensor | None,
         next_noise: th.Tensor | None,
-        actor_optimizer: Optimizer,
-        critic_optimizer: Optimizer,
-        ent_coef_optimizer: Optimizer | None,
+        actor_optimizer: StepOptimizer,
+        critic_optimizer: StepOptimizer,
+        ent_coef_optimizer: StepOptimizer | None,
     ) -> tuple[dict[str, th.Tensor], th.Tensor]:
         """
         The entropy-coefficient, critic and actor updates of one batch (SB3's ``SAC.train()`` order).

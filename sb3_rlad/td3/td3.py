@@ -6,13 +6,12 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.td3.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
-from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, descend
+from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.target_update import TargetUpdater
 
 SelfOfflineTD3 = TypeVar("SelfOfflineTD3", bound="OfflineTD3")
-Optimizer = FunctionalAdam | AdamTensors
 
 
 class OfflineTD3(OfflineAlgorithm, TD3):
@@ -41,14 +40,8 @@ class OfflineTD3(OfflineAlgorithm, TD3):
 
     compilable = True
 
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        self._actor_adam = FunctionalAdam(self.actor.optimizer)
-        self._critic_adam = FunctionalAdam(self.critic.optimizer)
-        self._adam_tensors: list[AdamTensors] = []
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_actor_adam", "_critic_adam", "_adam_tensors"]
+    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
+        return [self.actor.optimizer, self.critic.optimizer]
 
     def _make_target_updaters(self) -> list[TargetUpdater]:
         return [
@@ -56,21 +49,16 @@ class OfflineTD3(OfflineAlgorithm, TD3):
             TargetUpdater(self.actor, self.actor_target, self.actor_batch_norm_stats, self.actor_batch_norm_stats_target),
         ]
 
-    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        self._adam_tensors = []
-        super().train(gradient_steps, batch_size)
-
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         # TD3 counts the update first: the delayed updates happen when the count is a multiple of policy_delay.
         self._n_updates += 1
         update_actor = self._n_updates % self.policy_delay == 0
+        optimizers = self._step_optimizers()
         if self._compiled_update is None:
-            losses, q_values = self._update(data, None, update_actor, self._actor_adam, self._critic_adam)
+            losses, q_values = self._update(data, None, update_actor, *optimizers)
         else:
-            if not self._adam_tensors:
-                self._adam_tensors = [self._actor_adam.tensors(), self._critic_adam.tensors()]
             noise = data.actions.clone().normal_(0, self.target_policy_noise)
-            losses, q_values = self._compiled_update(data, noise, update_actor, *self._adam_tensors)
+            losses, q_values = self._compiled_update(data, noise, update_actor, *optimizers)
         if update_actor:
             self.update_targets()
         self.record_update(losses, q_values)
@@ -80,8 +68,8 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         data: ReplayBufferSamples,
         noise: th.Tensor | None,
         update_actor: bool,
-        actor_optimizer: Optimizer,
-        critic_optimizer: Optimizer,
+        actor_optimizer: StepOptimizer,
+        critic_optimizer: StepOptimizer,
     ) -> tuple[dict[str, th.Tensor], th.Tensor]:
         """
         The critic update of one batch and, every ``policy_delay`` updates, the actor's (SB3's ``TD3.train()``).
