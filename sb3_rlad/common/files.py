@@ -44,14 +44,3 @@ def write_text(path: str | os.PathLike, text: str) -> None:
     """
     with atomic_path(path) as partial:
         partial.write_text(text)
-
-
-def write_bytes(path: str | os.PathLike, content: bytes) -> None:
-    """
-    Write a binary file atomically (:func:`atomic_path`).
-
-    :param path: The file
-    :param content: Its content
-    """
-    with atomic_path(path) as partial:
-        partial.write_bytes(content)

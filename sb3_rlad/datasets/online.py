@@ -15,7 +15,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_rlad.common.env_util import make_env
-from sb3_rlad.common.files import atomic_path, write_bytes
+from sb3_rlad.common.files import atomic_path, write_text
 from sb3_rlad.datasets.writing import seeded_rng
 
 LOG_FILE = "online_log.json"
@@ -201,7 +201,7 @@ class OnlineRun:
 
     def _write_log(self) -> None:
         log = {"config": dataclasses.asdict(self.config), "checkpoints": [dataclasses.asdict(c) for c in self.checkpoints]}
-        write_bytes(self.work_dir / LOG_FILE, json.dumps(log, indent=2).encode())
+        write_text(self.work_dir / LOG_FILE, json.dumps(log, indent=2))
 
 
 class _CheckpointCallback(BaseCallback):
