@@ -339,6 +339,10 @@ class _Opaque:
         (lambda checkpoint: {**checkpoint, "detector": "unknown"}, "not registered"),
         (lambda checkpoint: {**checkpoint, "class_name": "Other"}, "holds a Other"),
         (lambda checkpoint: {**checkpoint, "calibration": {}}, "calibration"),
+        (
+            lambda checkpoint: {**checkpoint, "calibration": {**checkpoint["calibration"], "spread": 0.0}},
+            "spread 0.0 must be finite and the spread positive",
+        ),
         (lambda checkpoint: {key: value for key, value in checkpoint.items() if key != "state_dict"}, "state_dict"),
         (lambda checkpoint: {**checkpoint, "kwargs": {**checkpoint["kwargs"], "n_layers": 3}}, "hyperparameters"),
         (lambda checkpoint: {**checkpoint, "extra": _Opaque()}, "not a readable sb3-rlad detector file"),

@@ -1,5 +1,6 @@
 """Detector registry: make detectors by name and load saved ones."""
 
+import math
 import os
 import pickle
 import zipfile
@@ -134,6 +135,11 @@ def _check_contents(path: str, checkpoint: dict[str, Any]) -> None:
     calibration = checkpoint["calibration"]
     if not all(isinstance(calibration.get(key), float) for key in ("median", "spread")):
         raise DetectorFileError(f"{path}: the calibration statistics lack a float median and spread")
+    if not (math.isfinite(calibration["median"]) and math.isfinite(calibration["spread"]) and calibration["spread"] > 0):
+        raise DetectorFileError(
+            f"{path}: the training scores' median {calibration['median']} and spread {calibration['spread']} must be "
+            "finite and the spread positive (fit() never writes others)"
+        )
 
 
 def _qualified_name(cls: type) -> str:

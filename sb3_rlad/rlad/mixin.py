@@ -61,8 +61,8 @@ class RLADMixin(OfflineAlgorithm):
     :param detector_kwargs: Hyperparameters of a detector given by name
     :param detector_fit_kwargs: ``fit()`` arguments of a detector given by name (epochs, batch_size, ...);
         the seed defaults to the model's
-    :param weight_fn: ``"inverse"``, ``"sigmoid"``, ``"exp"``, ``"none"`` (no weighting: no detector is
-        used) or a callable; None: the paper's choice for the detector (1/x for Deep SVDD, sigmoid(-x) for DAGMM)
+    :param weight_fn: ``"inverse"``, ``"sigmoid"``, ``"exp"``, ``"none"`` (no loss weights; the detector is still
+        used by a penalty) or a callable; None: the paper's choice for the detector (1/x for Deep SVDD, sigmoid(-x) for DAGMM)
     :param w_max: Upper bound on the weights (None: unbounded, with ``calibration="none"`` the paper's raw f)
     :param calibration: ``"auto"`` (the detector's own), ``"ratio"``, ``"zscore"`` or ``"none"``
     :param actor_weighting: Weights of the actor loss: ``"next"`` (the critic's weights w(s', a')),
@@ -157,11 +157,9 @@ class RLADMixin(OfflineAlgorithm):
             calibration=self.calibration,
             w_max=self.w_max,
         )
-        spread = detector.calibration_stats["spread"]
-        if not spread > 0:
-            raise ValueError(f"The detector's training scores have spread {spread}: its scores cannot be standardized")
+        # fit() and load_detector() guarantee a finite median and a positive spread
         self._score_median = detector.calibration_stats["median"]
-        self._score_scale = 1.0 / spread
+        self._score_scale = 1.0 / detector.calibration_stats["spread"]
 
     def fit_detector(self) -> BaseDetector:
         """
