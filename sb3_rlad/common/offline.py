@@ -24,8 +24,8 @@ SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
 
 # Interaction settings that have no meaning when there is no interaction.
 ONLINE_ONLY_KWARGS = ("learning_starts", "train_freq", "gradient_steps", "buffer_size", "replay_buffer_class")
-# compile_update="auto" compiles the update for a learn() call of at least this many gradient steps: compiling takes
-# about 40-60 s without a cache on a 2-core CPU and saves about 4 ms a step (SAC, batch 256, 256x256)
+# compile_update="auto" compiles the update for a learn() call of at least this many gradient steps: compiling one
+# graph took 15-47 s without a cache on one CPU thread and saves about 4 ms a step (SAC, batch 256, 256x256)
 COMPILE_MIN_STEPS = 20_000
 
 
