@@ -16,6 +16,7 @@ from sb3_rlad.common.env_util import make_env
 from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, unsupported_reason
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.safe_load import LITERALS_KEY, literal_objects, safe_custom_objects
 from sb3_rlad.common.target_update import TargetUpdater
 
 DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | Sequence[str | minari.MinariDataset]
@@ -377,6 +378,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         :param include: Names of parameters to add, as in SB3
         """
         self.check_divergence()
+        setattr(self, LITERALS_KEY, literal_objects(self))
         super().save(path, exclude, include)
 
     def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
@@ -456,22 +458,33 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         device: Any = "auto",
         *,
         dataset: DatasetLike | None = None,
+        trusted: bool = False,
+        custom_objects: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> SelfOfflineAlgorithm:
         """
         Load a model saved with ``save()``; SB3's ``load()`` plus the dataset to continue training on.
 
+        By default nothing in the zip is unpickled: the objects SB3 pickles (spaces, policy class, schedule) are
+        rebuilt from the literal description ``save()`` writes beside them (:mod:`sb3_rlad.common.safe_load`),
+        and a zip holding any other pickled object is refused with an :class:`UnsafeModelFileError`.
+
         :param path: The zip file
         :param env: Environment to evaluate (and check spaces) with; default: the dataset's env, if a dataset is given
         :param device: Device of the model
         :param dataset: Dataset to continue training on (optional for prediction and evaluation)
+        :param trusted: Let SB3 unpickle the zip's objects, which runs any code they hold (only for files you
+            trust, or zips from SB3 itself or older sb3-rlad versions)
+        :param custom_objects: Objects that replace the zip's, as in SB3
         :param kwargs: Passed to SB3's ``load()``
         :return: The model
         """
         buffer = None if dataset is None else as_offline_buffer(dataset, device)
         if buffer is not None:
             env = _dataset_env(buffer, env)
-        model = super().load(path, env=env, device=device, **kwargs)
+        if not trusted:
+            custom_objects = {**safe_custom_objects(cls, path), **(custom_objects or {})}
+        model = super().load(path, env=env, device=device, custom_objects=custom_objects, **kwargs)
         if buffer is not None:
             model.set_dataset(buffer)
         return model

@@ -59,6 +59,9 @@ class OfflineReplayBuffer(ReplayBuffer):
 
     :param sources: The datasets to concatenate
     :param device: PyTorch device of the tensors
+    :param trust_env_spec: Let :meth:`make_env` build the env exactly as the dataset's stored spec says, whatever
+        code it names; by default only the registered env of the spec's id is built (see
+        :func:`sb3_rlad.common.env_util.registered_spec`)
     :param transforms: Optional transforms, see :class:`TransformOptions`
     """
 
@@ -67,7 +70,12 @@ class OfflineReplayBuffer(ReplayBuffer):
     action_space: spaces.Box
 
     def __init__(
-        self, sources: Sequence[DataSource], device: th.device | str = "auto", **transforms: Unpack[TransformOptions]
+        self,
+        sources: Sequence[DataSource],
+        device: th.device | str = "auto",
+        *,
+        trust_env_spec: bool = False,
+        **transforms: Unpack[TransformOptions],
     ):
         first = check_compatible(sources)
         chunks = [chunk for source in sources for chunk in source.chunks]
@@ -80,6 +88,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.optimize_memory_usage = False
         self.handle_timeout_termination = True
         self.env_spec = first.env_spec
+        self.trust_env_spec = trust_env_spec
         self.reference_scores = next((s.reference_scores for s in sources if s.reference_scores is not None), None)
 
         obs_dim, action_dim = int(np.prod(self.obs_shape)), self.action_dim
@@ -101,6 +110,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         device: th.device | str = "auto",
         *,
         download: bool = False,
+        trust_env_spec: bool = False,
         **transforms: Unpack[TransformOptions],
     ) -> Self:
         """
@@ -110,12 +120,14 @@ class OfflineReplayBuffer(ReplayBuffer):
             or ``minari.MinariDataset`` object(s)
         :param device: PyTorch device of the tensors
         :param download: Download an id that is not in the local Minari root (never when ``HF_HUB_OFFLINE`` is set)
+        :param trust_env_spec: Build the env as the datasets' stored spec says, whatever code it names (only for
+            files you trust; by default only the registered env of the spec's id is built)
         :param transforms: Optional transforms, see :class:`TransformOptions`
         :return: The buffer
         """
         items = [datasets] if isinstance(datasets, str | minari.MinariDataset) else list(datasets)
         loaded = [load_minari(item, download) if isinstance(item, str) else item for item in items]
-        return cls([minari_source(dataset) for dataset in loaded], device, **transforms)
+        return cls([minari_source(dataset) for dataset in loaded], device, trust_env_spec=trust_env_spec, **transforms)
 
     @classmethod
     def from_d4rl_hdf5(
@@ -266,7 +278,7 @@ class OfflineReplayBuffer(ReplayBuffer):
             raise ValueError(
                 f"Dataset {self.dataset_name} names no environment: pass the model an env= (an environment or its id)"
             )
-        env = make_env(self.env_spec, **kwargs)
+        env = make_env(self.env_spec, trust_spec=self.trust_env_spec, **kwargs)
         if not isinstance(env.observation_space, spaces.Box) or env.observation_space.shape != self.obs_shape:
             env = gym.wrappers.FlattenObservation(env)
         return self.transforms.wrap_env(env)

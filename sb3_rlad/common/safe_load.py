@@ -1,0 +1,231 @@
+"""
+Loading a model zip without unpickling it.
+
+SB3 stores the objects of a model that JSON cannot hold (spaces, the policy class, schedules) as cloudpickle
+bytes, and ``load()`` runs them. An offline algorithm of sb3-rlad also saves a literal description of those
+objects (``_literal_objects``, see :func:`literal_objects`); a safe load rebuilds them from it and hands them to
+SB3 as ``custom_objects``, so that SB3 never deserializes a pickle. Tensors are read by SB3 with
+``torch.load(weights_only=True)`` in both cases.
+"""
+
+import functools
+import importlib
+import io
+import json
+import os
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+from stable_baselines3.common.utils import FloatSchedule
+
+LITERALS_KEY = "_literal_objects"
+TRUSTED_ADVICE = "load(..., trusted=True) (on the command line: --trust-files) unpickles it; only for files you trust"
+# Run-time state that a loaded model rebuilds on its first learn() when it is missing
+RUNTIME_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
+# Where the classes of a literal policy_kwargs may come from
+CLASS_MODULES = ("torch.nn", "torch.optim")
+BOX_DTYPES = ("float16", "float32", "float64", "int8", "int16", "int32", "int64", "uint8")
+
+
+class UnsafeModelFileError(ValueError):
+    """A model zip holds an object that can only be loaded by running its pickle."""
+
+
+def literal_objects(model: BaseAlgorithm) -> dict[str, Any]:
+    """
+    :param model: A model about to be saved
+    :return: JSON literals of the model's objects that SB3 pickles, from which :func:`safe_custom_objects` rebuilds them
+    """
+    literals: dict[str, Any] = {"policy_class": _qualified_name(model.policy_class)}
+    for key in ("observation_space", "action_space"):
+        space = getattr(model, key)
+        if isinstance(space, spaces.Box):
+            literals[key] = {"low": space.low.tolist(), "high": space.high.tolist(), "dtype": str(space.dtype)}
+    train_freq = getattr(model, "train_freq", None)
+    if isinstance(train_freq, TrainFreq):
+        literals["train_freq"] = [train_freq.frequency, train_freq.unit.value]
+    for key, value in vars(model).items():
+        if key not in RUNTIME_STATE and isinstance(value, np.generic | np.ndarray) and value.dtype.kind in "biuf":
+            literals[key] = {"array": value.tolist(), "dtype": str(value.dtype)}
+    policy_kwargs = _literal_policy_kwargs(model.policy_kwargs)
+    if policy_kwargs is not None:
+        literals["policy_kwargs"] = policy_kwargs
+    return literals
+
+
+def safe_custom_objects(algorithm: type[BaseAlgorithm], path: Any) -> dict[str, Any]:
+    """
+    Rebuild, without unpickling, every object a model zip stores as a pickle.
+
+    :param algorithm: The class loading the zip (its ``policy_aliases`` name the policy classes it accepts)
+    :param path: The zip: a path (``.zip`` may be left out, as in SB3) or a binary file object
+    :return: ``custom_objects`` for SB3's ``load()`` covering every pickled entry
+    :raise UnsafeModelFileError: When an entry cannot be rebuilt from literals
+    """
+    name, data = _read_data(path)
+    pickled = [key for key, value in data.items() if isinstance(value, dict) and ":serialized:" in value]
+    if pickled and not isinstance(data.get(LITERALS_KEY), dict):
+        raise UnsafeModelFileError(
+            f"{name} holds pickled objects ({', '.join(pickled)}) and no literal description of them (it was not "
+            f"saved by sb3-rlad, or by an older version): {TRUSTED_ADVICE}"
+        )
+    literals: dict[str, Any] = data.get(LITERALS_KEY) or {}
+    rebuilders: dict[str, Callable[[], Any]] = {
+        "observation_space": lambda: _box(name, literals, "observation_space"),
+        "action_space": lambda: _box(name, literals, "action_space"),
+        "policy_class": lambda: _policy_class(name, algorithm, literals),
+        "lr_schedule": lambda: _lr_schedule(name, data),
+        "train_freq": lambda: _train_freq(name, literals),
+        "policy_kwargs": lambda: _policy_kwargs(name, literals),
+        "replay_buffer_class": lambda: None,  # the algorithm's own default (offline algorithms hold no SB3 buffer)
+        **{key: (lambda: None) for key in RUNTIME_STATE},
+    }
+    for key, literal in literals.items():
+        if key not in rebuilders and isinstance(literal, dict) and "array" in literal:
+            rebuilders[key] = functools.partial(_array, name, key, literal)
+    objects = {}
+    for key in pickled:
+        if key not in rebuilders:
+            raise UnsafeModelFileError(
+                f"{name} holds {key!r} as a pickled object, which a safe load cannot rebuild: {TRUSTED_ADVICE}"
+            )
+        objects[key] = rebuilders[key]()
+    return objects
+
+
+def _read_data(path: Any) -> tuple[str, dict[str, Any]]:
+    """:return: A name for messages, and the zip's ``data`` entry as JSON"""
+    if isinstance(path, str | os.PathLike):
+        path = Path(path)
+        if not path.exists() and path.with_name(path.name + ".zip").exists():
+            path = path.with_name(path.name + ".zip")
+        name = str(path)
+    else:
+        name = getattr(path, "name", type(path).__name__)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except FileNotFoundError:
+        raise
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError) as error:
+        raise UnsafeModelFileError(f"{name} is not a model zip saved by SB3 (no readable 'data' entry): {error}") from error
+    finally:
+        if isinstance(path, io.IOBase):
+            path.seek(0)
+    if not isinstance(data, dict):
+        raise UnsafeModelFileError(f"{name}: the 'data' entry is not a JSON object")
+    return name, data
+
+
+def _literal(name: str, literals: dict[str, Any], key: str) -> Any:
+    if key not in literals:
+        raise UnsafeModelFileError(f"{name} has no literal description of its {key!r}: {TRUSTED_ADVICE}")
+    return literals[key]
+
+
+def _box(name: str, literals: dict[str, Any], key: str) -> spaces.Box:
+    literal = _literal(name, literals, key)
+    if not (isinstance(literal, dict) and literal.get("dtype") in BOX_DTYPES):
+        raise UnsafeModelFileError(f"{name}: {key} is not a literal Box (low, high, dtype in {BOX_DTYPES})")
+    try:
+        low, high = np.asarray(literal["low"], dtype=np.float64), np.asarray(literal["high"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as error:
+        raise UnsafeModelFileError(f"{name}: the bounds of {key} are not arrays of numbers ({error})") from error
+    if low.shape != high.shape or low.ndim == 0 or np.isnan(low).any() or np.isnan(high).any() or (low > high).any():
+        raise UnsafeModelFileError(f"{name}: {key} has bounds of shapes {low.shape} and {high.shape} or low > high or NaN")
+    dtype = np.dtype(literal["dtype"])
+    if dtype.kind in "iu" and not (np.isfinite(low).all() and np.isfinite(high).all()):
+        raise UnsafeModelFileError(f"{name}: {key} is an integer Box with infinite bounds")
+    return spaces.Box(low.astype(dtype), high.astype(dtype), dtype=dtype)
+
+
+def _array(name: str, key: str, literal: dict[str, Any]) -> np.ndarray | np.generic:
+    """:return: A numpy scalar or array of numbers, as :func:`literal_objects` wrote it"""
+    if literal.get("dtype") not in (*BOX_DTYPES, "bool"):
+        raise UnsafeModelFileError(f"{name}: {key} has dtype {literal.get('dtype')!r}, not one of {BOX_DTYPES}")
+    try:
+        array = np.asarray(literal["array"], dtype=literal["dtype"])
+    except (TypeError, ValueError) as error:
+        raise UnsafeModelFileError(f"{name}: {key} is not an array of numbers ({error})") from error
+    return array[()] if array.ndim == 0 else array
+
+
+def _policy_class(name: str, algorithm: type[BaseAlgorithm], literals: dict[str, Any]) -> type:
+    qualified = _literal(name, literals, "policy_class")
+    known = {_qualified_name(policy): policy for policy in algorithm.policy_aliases.values()}
+    if qualified not in known:
+        raise UnsafeModelFileError(
+            f"{name} names policy class {qualified!r}, which is none of {algorithm.__name__}'s ({sorted(known)}): "
+            f"{TRUSTED_ADVICE}"
+        )
+    return known[qualified]
+
+
+def _lr_schedule(name: str, data: dict[str, Any]) -> FloatSchedule:
+    learning_rate = data.get("learning_rate")
+    if not isinstance(learning_rate, int | float) or isinstance(learning_rate, bool):
+        raise UnsafeModelFileError(f"{name} holds a learning-rate schedule that is no constant: {TRUSTED_ADVICE}")
+    return FloatSchedule(float(learning_rate))
+
+
+def _train_freq(name: str, literals: dict[str, Any]) -> TrainFreq:
+    literal = _literal(name, literals, "train_freq")
+    try:
+        frequency, unit = literal
+        assert isinstance(frequency, int) and frequency > 0
+        return TrainFreq(frequency, TrainFrequencyUnit(unit))
+    except (AssertionError, TypeError, ValueError) as error:
+        raise UnsafeModelFileError(f"{name}: train_freq {literal!r} is not [positive int, 'step' | 'episode']") from error
+
+
+def _literal_policy_kwargs(policy_kwargs: dict[str, Any]) -> dict[str, Any] | None:
+    """:return: ``policy_kwargs`` with its classes written ``{"class": "torch.nn....ReLU"}``, None if it holds other objects"""
+    literal = {}
+    for key, value in policy_kwargs.items():
+        if isinstance(value, type) and _in_class_modules(value.__module__):
+            literal[key] = {"class": _qualified_name(value)}
+        elif _is_json(value):
+            literal[key] = value
+        else:
+            return None
+    return literal
+
+
+def _policy_kwargs(name: str, literals: dict[str, Any]) -> dict[str, Any]:
+    literal = _literal(name, literals, "policy_kwargs")
+    policy_kwargs = {}
+    for key, value in literal.items():
+        if isinstance(value, dict) and set(value) == {"class"}:
+            module, _, class_name = str(value["class"]).rpartition(".")
+            if not _in_class_modules(module):
+                raise UnsafeModelFileError(
+                    f"{name}: policy_kwargs[{key!r}] names {value['class']!r}; a safe load only imports classes of "
+                    f"{', '.join(CLASS_MODULES)}: {TRUSTED_ADVICE}"
+                )
+            value = getattr(importlib.import_module(module), class_name, None)
+            if not isinstance(value, type):
+                raise UnsafeModelFileError(f"{name}: policy_kwargs[{key!r}] names no class of {module}")
+        policy_kwargs[key] = value
+    return policy_kwargs
+
+
+def _in_class_modules(module: str) -> bool:
+    return any(module == allowed or module.startswith(f"{allowed}.") for allowed in CLASS_MODULES)
+
+
+def _is_json(value: Any) -> bool:
+    try:
+        json.dumps(value)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def _qualified_name(cls: type) -> str:
+    return f"{cls.__module__}.{cls.__qualname__}"
