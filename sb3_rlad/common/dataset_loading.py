@@ -1,5 +1,6 @@
 """Reading offline datasets (Minari, D4RL HDF5, arrays) into checked chunks of transitions."""
 
+import json
 import os
 import warnings
 from collections.abc import Sequence
@@ -12,11 +13,15 @@ import minari
 import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
+from minari.storage.datasets_root_dir import get_dataset_path
 from stable_baselines3.common.preprocessing import is_image_space
 
 from sb3_rlad.common.reference_scores import D4RL_GYMNASIUM_ENVS, ReferenceScores, d4rl_reference_scores, env_family
 
 D4RL_REQUIRED_KEYS = ("observations", "actions", "rewards", "terminals", "timeouts")
+# The D4RL fields with one number per row
+D4RL_SCALAR_KEYS = ("rewards", "terminals", "timeouts")
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 class TransitionChunk(NamedTuple):
@@ -48,7 +53,7 @@ class DataSource:
 
 def load_minari(dataset_id: str, download: bool) -> minari.MinariDataset:
     try:
-        return minari.load_dataset(dataset_id)
+        return _open_minari(dataset_id)
     except FileNotFoundError:
         pass
     offline = os.environ.get("HF_HUB_OFFLINE", "0").lower() in ("1", "true", "yes", "on")
@@ -57,7 +62,7 @@ def load_minari(dataset_id: str, download: bool) -> minari.MinariDataset:
             minari.download_dataset(dataset_id)
         except Exception as error:
             raise ValueError(f"Could not download Minari dataset '{dataset_id}': {error}") from error
-        return minari.load_dataset(dataset_id)
+        return _open_minari(dataset_id)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         local_ids = sorted(minari.list_local_datasets())
@@ -74,28 +79,35 @@ def load_minari(dataset_id: str, download: bool) -> minari.MinariDataset:
     )
 
 
+def _open_minari(dataset_id: str) -> minari.MinariDataset:
+    """``minari.load_dataset`` with errors that name the dataset's folder and the file at fault."""
+    try:
+        return minari.load_dataset(dataset_id)
+    except FileNotFoundError:
+        raise
+    except json.JSONDecodeError as error:
+        raise ValueError(
+            f"Minari dataset '{dataset_id}': {get_dataset_path(dataset_id) / 'data' / 'metadata.json'} is not valid "
+            f"JSON ({error}); delete the dataset's folder and download or write it again"
+        ) from error
+    except (OSError, KeyError, ValueError) as error:
+        raise _unreadable(dataset_id, get_dataset_path(dataset_id) / "data", error) from error
+
+
+def _unreadable(dataset_id: str, folder: Any, error: Exception) -> ValueError:
+    return ValueError(f"Cannot read Minari dataset '{dataset_id}' in {folder} (truncated or corrupt?): {error}")
+
+
 def minari_source(dataset: minari.MinariDataset) -> DataSource:
     name = dataset.spec.dataset_id
     raw_obs_space, raw_action_space = dataset.observation_space, dataset.action_space
     obs_space, action_space = check_spaces(name, raw_obs_space, raw_action_space)
-    chunks = []
-    for episode in dataset.iterate_episodes():
-        label = f"{name} episode {episode.id}"
-        observations = flatten_items(episode.observations, raw_obs_space, label)
-        actions = flatten_items(episode.actions, raw_action_space, label)
-        if len(observations) != len(actions) + 1:
-            raise ValueError(f"{label}: {len(observations)} observations for {len(actions)} actions (expected one more)")
-        chunk = TransitionChunk(
-            observations[:-1],
-            observations[1:],
-            actions,
-            np.asarray(episode.rewards),
-            np.asarray(episode.terminations, dtype=bool),
-            np.asarray(episode.truncations, dtype=bool),
-            label,
-        )
+    try:
+        chunks = [_minari_chunk(episode, name, raw_obs_space, raw_action_space) for episode in dataset.iterate_episodes()]
+    except OSError as error:
+        raise _unreadable(name, dataset.storage.data_path, error) from error
+    for chunk in chunks:
         check_chunk(chunk, obs_space, action_space)
-        chunks.append(chunk)
     metadata = dataset.storage.metadata
     reference_scores = None
     if metadata.get("ref_min_score") is not None and metadata.get("ref_max_score") is not None:
@@ -103,6 +115,25 @@ def minari_source(dataset: minari.MinariDataset) -> DataSource:
             float(metadata["ref_min_score"]), float(metadata["ref_max_score"]), f"Minari metadata of {name}"
         )
     return DataSource(name, chunks, obs_space, action_space, dataset.spec.env_spec, reference_scores)
+
+
+def _minari_chunk(
+    episode: minari.EpisodeData, name: str, obs_space: spaces.Space, action_space: spaces.Space
+) -> TransitionChunk:
+    label = f"{name} episode {episode.id}"
+    observations = flatten_items(episode.observations, obs_space, label)
+    actions = flatten_items(episode.actions, action_space, label)
+    if len(observations) != len(actions) + 1:
+        raise ValueError(f"{label}: {len(observations)} observations for {len(actions)} actions (expected one more)")
+    return TransitionChunk(
+        observations[:-1],
+        observations[1:],
+        actions,
+        np.asarray(episode.rewards),
+        as_flags(episode.terminations, label, "terminations"),
+        as_flags(episode.truncations, label, "truncations"),
+        label,
+    )
 
 
 def d4rl_source(path: Path, env_id: str | None, reference_scores: ReferenceScores | None) -> DataSource:
@@ -114,8 +145,10 @@ def d4rl_source(path: Path, env_id: str | None, reference_scores: ReferenceScore
         if len(array) != n_rows:
             shapes = ", ".join(f"{k} {v.shape}" for k, v in arrays.items())
             raise ValueError(f"{name}: '{key}' has {len(array)} rows but 'observations' has {n_rows} ({shapes})")
-    terminations = arrays["terminals"].astype(bool).reshape(-1)
-    truncations = arrays["timeouts"].astype(bool).reshape(-1) & ~terminations
+        if key in D4RL_SCALAR_KEYS and array.shape not in ((n_rows,), (n_rows, 1)):
+            raise ValueError(f"{name}: '{key}' has shape {array.shape}, expected ({n_rows},): one value per row")
+    terminations = as_flags(arrays["terminals"].reshape(-1), name, "terminals")
+    truncations = as_flags(arrays["timeouts"].reshape(-1), name, "timeouts") & ~terminations
     if "next_observations" in arrays:
         next_observations, keep = arrays["next_observations"], np.ones(n_rows, dtype=bool)
     else:
@@ -204,6 +237,22 @@ def flatten_items(data: Any, space: spaces.Space, label: str) -> np.ndarray:
     return array.reshape(len(array), -1)
 
 
+def as_flags(values: Any, label: str, field: str) -> np.ndarray:
+    """
+    :return: ``values`` as a boolean array, refusing anything but booleans and the numbers 0 and 1 (a NaN or a
+        2 is no termination flag, and ``astype(bool)`` would make it True)
+    """
+    array = np.asarray(values)
+    if array.dtype == bool:
+        return array
+    if array.dtype.kind not in "biuf":
+        raise ValueError(f"{label}: '{field}' has dtype {array.dtype}, expected booleans")
+    bad = np.flatnonzero((array != 0) & (array != 1))
+    if len(bad):
+        raise ValueError(f"{label}: '{field}' holds {array.flat[bad[0]]} at row {bad[0]}; flags must be 0/1 or booleans")
+    return array.astype(bool)
+
+
 def check_chunk(chunk: TransitionChunk, obs_space: spaces.Box, action_space: spaces.Box) -> None:
     expected = {
         "observations": (obs_space.shape[0],),
@@ -219,9 +268,21 @@ def check_chunk(chunk: TransitionChunk, obs_space: spaces.Box, action_space: spa
         if shape != (n_rows, *row_shape):
             raise ValueError(f"{chunk.label}: '{field}' has shape {shape}, expected {(n_rows, *row_shape)}")
         values = getattr(chunk, field)
-        if values.dtype.kind == "f" and not np.isfinite(values).all():
-            row = int(np.flatnonzero(~np.isfinite(values).reshape(n_rows, -1).all(axis=1))[0])
-            raise ValueError(f"{chunk.label}: '{field}' holds NaN or inf at row {row}")
+        if values.dtype.kind not in "biuf":
+            raise ValueError(f"{chunk.label}: '{field}' has dtype {values.dtype}, expected numbers")
+        _check_float32(values.reshape(n_rows, int(np.prod(row_shape))), chunk.label, field)
+
+
+def _check_float32(values: np.ndarray, label: str, field: str) -> None:
+    """Refuse NaN, inf and values that only float32 (the buffer's storage) would turn into inf."""
+    if values.dtype.kind not in "iuf":
+        return
+    bad = ~np.isfinite(values) | (np.abs(values) > FLOAT32_MAX)
+    if bad.any():
+        row, column = np.argwhere(bad)[0]
+        value = values[row, column]
+        problem = "NaN or inf" if not np.isfinite(value) else f"{value:g}, beyond float32's range (|x| <= {FLOAT32_MAX:.3g})"
+        raise ValueError(f"{label}: '{field}' holds {problem} at row {row}")
 
 
 def check_compatible(sources: Sequence[DataSource]) -> DataSource:

@@ -18,6 +18,7 @@ from typing_extensions import Self, Unpack
 from sb3_rlad.common.dataset_loading import (
     DataSource,
     TransitionChunk,
+    as_flags,
     check_chunk,
     check_compatible,
     check_spaces,
@@ -196,8 +197,8 @@ class OfflineReplayBuffer(ReplayBuffer):
             np.asarray(next_observations),
             np.asarray(actions),
             np.asarray(rewards),
-            np.asarray(terminations, dtype=bool),
-            np.asarray(truncations, dtype=bool),
+            as_flags(terminations, "arrays", "terminations"),
+            as_flags(truncations, "arrays", "truncations"),
             "arrays",
         )
         obs_space, act_space = check_spaces("arrays", observation_space, action_space)
