@@ -10,6 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -17,6 +18,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.overrides import ConfigError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import dataset_ids, load_yaml
@@ -65,6 +67,17 @@ def model_path(folder: Path, env_key: str, load_best: bool = False, load_checkpo
     return path
 
 
+def run_config(folder: Path) -> dict[str, Any]:
+    """
+    :param folder: A run folder
+    :return: Its hyperparameters (``config.yml``), which name its dataset and transforms
+    """
+    path = folder / CONFIG_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"The run folder {folder} has no {CONFIG_FILE}, which names its dataset and transforms")
+    return load_yaml(path)
+
+
 def make_parser() -> argparse.ArgumentParser:
     """:return: The parser of ``python -m sb3_rlad.evaluate``"""
     parser = argparse.ArgumentParser(prog="python -m sb3_rlad.evaluate", description=__doc__)
@@ -92,11 +105,21 @@ def main(argv: Sequence[str] | None = None) -> tuple[float, float]:
     if args.num_threads > 0:
         th.set_num_threads(args.num_threads)
     try:
-        folder = run_folder(Path(args.folder), args.algo, args.env, args.exp_id)
-        path = model_path(folder, args.env, args.load_best, args.load_checkpoint)
-    except FileNotFoundError as error:
-        parser.exit(1, f"{parser.prog}: error: {error}\n")
-    config = load_yaml(folder / CONFIG_FILE)
+        return evaluate_run(args)
+    except (ConfigError, FileNotFoundError) as error:
+        parser.exit(2, f"{parser.prog}: error: {error}\n")
+
+
+def evaluate_run(args: argparse.Namespace) -> tuple[float, float]:
+    """
+    :param args: Arguments of ``python -m sb3_rlad.evaluate``
+    :return: Mean return and mean normalized score
+    """
+    if args.n_episodes < 1:
+        raise ConfigError(f"-n/--n-episodes must be a positive number of episodes, got {args.n_episodes}")
+    folder = run_folder(Path(args.folder), args.algo, args.env, args.exp_id)
+    path = model_path(folder, args.env, args.load_best, args.load_checkpoint)
+    config = run_config(folder)
     buffer = OfflineReplayBuffer.from_minari(dataset_ids(config), args.device, **config["dataset_kwargs"])
     env = Monitor(buffer.make_env())
     env.reset(seed=args.seed)

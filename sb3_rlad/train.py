@@ -72,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
         th.set_num_threads(args.num_threads)
     try:
         return train(args, list(argv) if argv is not None else sys.argv[1:])
-    except ConfigError as error:
+    except (ConfigError, FileNotFoundError) as error:
         parser.exit(2, f"{parser.prog}: error: {error}\n")
 
 

@@ -1,12 +1,16 @@
 """Bad input and hostile files: each is refused with a message that names what to change."""
 
+import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+import test_zoo_cli
+from test_zoo_cli import SLUG, train_args
 
-from sb3_rlad import OfflineReplayBuffer, train
+from sb3_rlad import OfflineReplayBuffer, evaluate, train
 from sb3_rlad.common.overrides import ConfigError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.rlad_sac import RLADSAC
@@ -76,3 +80,69 @@ def test_actions_outside_the_action_space_are_refused() -> None:
             next_observations=dataset.next_observations.numpy(), terminations=np.ones(100, bool),
             truncations=np.zeros(100, bool), observation_space=OBS_SPACE, action_space=ACTION_SPACE, device="cpu",
         )  # fmt: skip
+
+
+# The command-line tools, on the tiny Pendulum runs of test_zoo_cli.py
+
+conf = test_zoo_cli.conf  # the fixture: a tiny hyperparameter file for the Pendulum dataset
+
+
+def refusal(main: Callable[[list[str]], Any], argv: list[str], capsys: pytest.CaptureFixture) -> str:
+    """:return: The message of a command that is refused with exit code 2, one line without a traceback"""
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    message = capsys.readouterr().err
+    assert message.count("\n") == 1, message
+    return message
+
+
+# Files and arguments the command-line tools refuse: one line naming what is wrong, exit code 2
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        (
+            'default:\n  policy: !!python/object/apply:os.system ["true"]\n',
+            r"holds a tag that is not read \(plain YAML only\): could not determine a constructor for the tag "
+            r"'tag:yaml.org,2002:python/object/apply:os.system' \(line 2, column 11\)",
+        ),
+        ("default: {n_timesteps: 1\n", r"is not valid YAML: expected ',' or '}', but got '<stream end>' \(line 2, column 1\)"),
+    ],
+)
+def test_an_unreadable_hyperparameter_file_is_named(
+    text: str, problem: str, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    path = tmp_path / "bad.yml"
+    path.write_text(text)
+    message = refusal(train.main, ["--algo", "rlad_sac", "-conf", str(path), "-f", str(tmp_path)], capsys)
+    assert re.fullmatch(rf"python -m sb3_rlad.train: error: {re.escape(str(path))} {problem}\n", message)
+
+
+def test_a_missing_dataset_is_named_without_a_traceback(conf: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    message = refusal(train.main, train_args(conf, tmp_path, "--env", "nowhere/hopper/none-v0"), capsys)
+    assert message.startswith(
+        "python -m sb3_rlad.train: error: Minari dataset 'nowhere/hopper/none-v0' is not in the local Minari root"
+    )
+    assert not (tmp_path / "rlad_sac").exists()
+
+
+def test_evaluate_refuses_a_run_folder_without_its_config(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    folder = tmp_path / "rlad_sac" / f"{SLUG}_1"
+    folder.mkdir(parents=True)
+    (folder / f"{SLUG}.zip").write_bytes(b"")
+    message = refusal(evaluate.main, ["-f", str(tmp_path), "--algo", "rlad_sac", "--env", PENDULUM_DATASET_ID], capsys)
+    assert message == (
+        f"python -m sb3_rlad.evaluate: error: The run folder {folder} has no config.yml, which names its dataset and "
+        "transforms\n"
+    )
+
+
+@pytest.mark.parametrize("n_episodes", ["0", "-3"])
+def test_evaluate_refuses_no_episodes(n_episodes: str, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    message = refusal(evaluate.main, ["-f", str(tmp_path), "-n", n_episodes], capsys)
+    assert (
+        message
+        == f"python -m sb3_rlad.evaluate: error: -n/--n-episodes must be a positive number of episodes, got {n_episodes}\n"
+    )

@@ -113,8 +113,7 @@ def read_entry(algo: str, env_key: str, conf_file: str | Path | None = None) -> 
     path = Path(conf_file) if conf_file is not None else ZOO_CONFIGS / f"{algo}.yml"
     if not path.is_file():
         raise ConfigError(f"Hyperparameter file {path} not found")
-    with open(path) as file:
-        entries = yaml.safe_load(file) or {}
+    entries = load_yaml(path) or {}
     if not isinstance(entries, dict):
         raise ConfigError(f"{path} must map dataset ids (and 'default') to hyperparameters")
     entry = entries.get(env_key, entries.get("default"))
@@ -198,9 +197,26 @@ def save_yaml(path: Path, data: dict[str, Any] | Sequence[Any]) -> None:
 
 
 def load_yaml(path: Path) -> Any:
-    """:return: The content of a YAML file written by :func:`save_yaml`"""
-    with open(path) as file:
-        return yaml.safe_load(file)
+    """
+    :param path: A YAML file: a hyperparameter file, or one that :func:`save_yaml` wrote
+    :return: Its content, of YAML's safe types
+    :raise ConfigError: When it is not valid YAML or holds a tag of another type (``!!python/object``, ...)
+    """
+    try:
+        with open(path) as file:
+            return yaml.safe_load(file)
+    except yaml.constructor.ConstructorError as error:
+        raise ConfigError(f"{path} holds a tag that is not read (plain YAML only): {_yaml_problem(error)}") from error
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{path} is not valid YAML: {_yaml_problem(error)}") from error
+
+
+def _yaml_problem(error: yaml.YAMLError) -> str:
+    """:return: What is wrong, and where, in one line"""
+    if isinstance(error, yaml.MarkedYAMLError) and error.problem_mark is not None:
+        mark = error.problem_mark
+        return f"{error.problem} (line {mark.line + 1}, column {mark.column + 1})"
+    return " ".join(str(error).split())
 
 
 def plain_data(value: Any) -> Any:
