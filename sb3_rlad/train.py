@@ -3,7 +3,8 @@ Train an offline agent, RL Zoo style: ``python -m sb3_rlad.train --algo rlad_sac
 
 ``--env`` names the dataset (its Minari id, and the entry of ``zoo_configs/<algo>.yml``); the run goes to
 ``<log-folder>/<algo>/<dataset-slug>_<run-id>/``. An interrupted run with the same hyperparameters and
-seed resumes from its last checkpoint (``--save-freq``) when the same command is run again.
+seed resumes from its last checkpoint that loads (``--save-freq``) when the same command is run again; a run
+continued (resumed, or ``-i``) keeps the ``--eval-freq`` and ``--eval-episodes`` of the evaluations it continues.
 """
 
 import argparse

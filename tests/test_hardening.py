@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 import pytest
 import test_zoo_cli
-from test_zoo_cli import SLUG, train_args
+import yaml
+from test_zoo_cli import SLUG, Crash, train_args
 
 from sb3_rlad import OfflineReplayBuffer, evaluate, train
 from sb3_rlad.common.overrides import ConfigError
@@ -16,6 +17,7 @@ from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.zoo import experiment
 from sb3_rlad.zoo.config import resolve_hyperparams
+from sb3_rlad.zoo.runs import run_lock
 
 from helpers import ACTION_SPACE, OBS_SPACE, Bandit, bandit_dataset, small_net
 
@@ -87,6 +89,22 @@ def test_actions_outside_the_action_space_are_refused() -> None:
 conf = test_zoo_cli.conf  # the fixture: a tiny hyperparameter file for the Pendulum dataset
 
 
+def interrupt(monkeypatch: pytest.MonkeyPatch, argv: list[str], at_step: int) -> None:
+    """Run ``train.main(argv)`` until it crashes at gradient step ``at_step``, after that step's checkpoint if any."""
+    checkpoint_step = experiment.AtomicCheckpointCallback._on_step
+
+    def crash_after_checkpoint(callback: experiment.AtomicCheckpointCallback) -> bool:
+        checkpoint_step(callback)
+        if callback.num_timesteps == at_step:
+            raise Crash
+        return True
+
+    with monkeypatch.context() as patch:
+        patch.setattr(experiment.AtomicCheckpointCallback, "_on_step", crash_after_checkpoint)
+        with pytest.raises(Crash):
+            train.main(argv)
+
+
 def refusal(main: Callable[[list[str]], Any], argv: list[str], capsys: pytest.CaptureFixture) -> str:
     """:return: The message of a command that is refused with exit code 2, one line without a traceback"""
     with pytest.raises(SystemExit) as exit_info:
@@ -95,6 +113,55 @@ def refusal(main: Callable[[list[str]], Any], argv: list[str], capsys: pytest.Ca
     message = capsys.readouterr().err
     assert message.count("\n") == 1, message
     return message
+
+
+def evaluation_settings(folder: Path) -> dict[str, Any]:
+    arguments = yaml.safe_load((folder / "args.yml").read_text())
+    return {key: arguments[key] for key in ("eval_freq", "eval_episodes")}
+
+
+# A run continued with other evaluation settings
+
+
+def test_a_resume_keeps_the_evaluation_settings_of_its_run(
+    conf: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """
+    The choice: a run resumed (or continued with -i) with another --eval-episodes or --eval-freq continues with the
+    value its evaluations.npz was written with, and says so in one line; args.yml keeps that value. Refusing would
+    make "the same command again" fail on a changed default.
+    """
+    argv = train_args(conf, tmp_path, "-n", "300", "--save-freq", "200")
+    interrupt(monkeypatch, argv, at_step=250)
+    capsys.readouterr()
+    folder = train.main([*argv, "--eval-episodes", "3"])
+    partial = tmp_path / "rlad_sac" / f"{SLUG}_1.partial"
+    assert capsys.readouterr().err == (
+        f"Warning: --eval-episodes 3 differs from the 2 in {partial / 'args.yml'}, whose evaluations this run continues: "
+        "using 2\n"
+    )
+    assert np.load(folder / "evaluations.npz")["results"].shape == (3, 2)
+    assert evaluation_settings(folder) == {"eval_freq": 100, "eval_episodes": 2}
+
+
+def test_a_trained_agent_keeps_the_evaluation_settings_of_its_run(
+    conf: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """-i continues the agent's evaluations with its run's --eval-freq and --eval-episodes, a warning line for each."""
+    first = train.main(train_args(conf, tmp_path))
+    capsys.readouterr()
+    second = train.main(["--algo", "rlad_sac", "--env", PENDULUM_DATASET_ID, "-n", "100", "--eval-freq", "50",
+                         "--eval-episodes", "3", "-f", str(tmp_path), "--seed", "1", "--verbose", "0",
+                         "-i", str(first / f"{SLUG}.zip")])  # fmt: skip
+    continued = f"in {first / 'args.yml'}, whose evaluations this run continues"
+    assert capsys.readouterr().err.splitlines() == [
+        f"Warning: --eval-freq 50 differs from the 100 {continued}: using 100",
+        f"Warning: --eval-episodes 3 differs from the 2 {continued}: using 2",
+    ]
+    evaluations = np.load(second / "evaluations.npz")
+    np.testing.assert_array_equal(evaluations["timesteps"], [100, 200, 300])
+    assert evaluations["results"].shape == (3, 2)
+    assert evaluation_settings(second) == {"eval_freq": 100, "eval_episodes": 2}
 
 
 # Files and arguments the command-line tools refuse: one line naming what is wrong, exit code 2
@@ -146,3 +213,77 @@ def test_evaluate_refuses_no_episodes(n_episodes: str, tmp_path: Path, capsys: p
         message
         == f"python -m sb3_rlad.evaluate: error: -n/--n-episodes must be a positive number of episodes, got {n_episodes}\n"
     )
+
+
+# Run folders
+
+
+def test_a_run_that_cannot_start_leaves_no_folder(conf: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    missing = tmp_path / "missing.pt"
+    message = refusal(train.main, train_args(conf, tmp_path, "--detector", str(missing)), capsys)
+    assert message.startswith("python -m sb3_rlad.train: error: ") and str(missing) in message
+    with pytest.raises(ValueError, match="batch_size must be a whole number >= 1, got 0"):
+        train.main(train_args(conf, tmp_path, "-params", "batch_size:0"))
+    assert not list((tmp_path / "rlad_sac").iterdir())
+
+
+def test_tensorboard_events_are_named_as_the_finished_run(conf: Path, tmp_path: Path) -> None:
+    pytest.importorskip("tensorboard")
+    train.main(train_args(conf, tmp_path / "logs", "-n", "100", "-tb", str(tmp_path / "tb")))
+    assert [path.name for path in (tmp_path / "tb" / SLUG).iterdir()] == [f"{SLUG}_1"]
+
+
+def test_a_run_started_over_keeps_the_users_files(conf: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    argv = train_args(conf, tmp_path, "--save-freq", "1000")
+    interrupt(monkeypatch, argv, at_step=150)  # before any checkpoint
+    partial = tmp_path / "rlad_sac" / f"{SLUG}_1.partial"
+    (partial / "notes.txt").write_text("why this run")
+    (partial / "plots").mkdir()
+    folder = train.main(argv)
+    assert (folder / "notes.txt").read_text() == "why this run" and (folder / "plots").is_dir()
+    np.testing.assert_array_equal(np.load(folder / "evaluations.npz")["timesteps"], [100, 200])
+
+
+def test_a_corrupt_checkpoint_falls_back_to_the_one_before(
+    conf: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    argv = train_args(conf, tmp_path, "-n", "300", "--save-freq", "100")
+    interrupt(monkeypatch, argv, at_step=250)
+    partial = tmp_path / "rlad_sac" / f"{SLUG}_1.partial"
+    first, latest = partial / "rl_model_100_steps.zip", partial / "rl_model_200_steps.zip"
+    readable = first.read_bytes()
+    for path in (first, latest):
+        path.write_bytes(b"truncated")
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(argv)
+    assert exit_info.value.code == 2
+    *skipped, error = capsys.readouterr().err.splitlines()
+    assert len(skipped) == 2
+    for line, path in zip(skipped, (latest, first), strict=True):
+        assert line.startswith(f"Warning: the checkpoint {path} cannot be loaded, skipped: ")
+    assert error == (
+        f"python -m sb3_rlad.train: error: None of the checkpoints of {partial} can be loaded (see the warnings): "
+        "move them away to start over"
+    )
+
+    first.write_bytes(readable)
+    folder = train.main(argv)
+    [warning] = capsys.readouterr().err.splitlines()
+    assert warning.startswith(f"Warning: the checkpoint {latest} cannot be loaded, skipped: ")
+    np.testing.assert_array_equal(np.load(folder / "evaluations.npz")["timesteps"], [100, 200, 300])
+
+
+def test_a_run_folder_is_locked_before_its_files_are_removed(
+    conf: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Another process locks the interrupted run between its lookup and this one's lock: its files stay."""
+    taken = tmp_path / "rlad_sac" / f"{SLUG}_1.partial"
+    taken.mkdir(parents=True)
+    (taken / "config.yml").write_text("the other process's run")
+    found = iter([taken])
+    monkeypatch.setattr(experiment, "find_run", lambda *args, **kwargs: next(found, None))
+    with run_lock(taken):
+        folder = train.main(train_args(conf, tmp_path, "-n", "100"))
+    assert folder.name == f"{SLUG}_2"
+    assert (taken / "config.yml").read_text() == "the other process's run"

@@ -2,10 +2,13 @@
 
 import argparse
 import csv
+import pickle
 import shutil
 import sys
+import zipfile
 from collections.abc import Sequence
-from dataclasses import dataclass
+from contextlib import ExitStack
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,18 +24,25 @@ from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import ConfigError, dataset_ids, load_yaml, model_kwargs, resolve_hyperparams, save_yaml
 from sb3_rlad.zoo.runs import (
     ARGS_FILE,
+    COMMAND_FILE,
     CONFIG_FILE,
-    LOCK_FILE,
+    PROGRESS_FILE,
     checkpoints,
     create_partial_run,
+    final_folder,
     find_run,
     finish_run,
+    remove_run_files,
     run_lock,
     run_slug,
     save_model,
 )
 
 STEP_KEY = "time/total_timesteps"
+# The arguments that shape evaluations.npz: a run continuing one keeps the values it was written with
+EVALUATION_ARGS = ("eval_freq", "eval_episodes")
+# What loading a truncated or corrupt model zip or detector file raises
+LOAD_ERRORS = (OSError, EOFError, RuntimeError, ValueError, pickle.UnpicklingError, zipfile.BadZipFile)
 
 
 @dataclass
@@ -43,11 +53,18 @@ class Start:
     :param folder: The partial run folder to train in
     :param model_path: Zip to continue from (None: a new model)
     :param history: Folder whose ``evaluations.npz`` and ``progress.csv`` the run continues (None: none)
+    :param fresh: Whether this process created the folder (an interrupted run's folder is not fresh)
     """
 
     folder: Path
     model_path: Path | None = None
     history: Path | None = None
+    fresh: bool = True
+
+    @property
+    def starts_over(self) -> bool:
+        """Whether an interrupted run starts over (it has no checkpoint), replacing what it wrote"""
+        return not self.fresh and self.model_path is None
 
 
 def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
@@ -56,6 +73,10 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
     :return: The run's fully resolved hyperparameters: the zoo entry, ``-params``, the offline flags and the seed
     """
     overrides = dict(args.hyperparams or {})
+    if args.trained_agent and (args.hyperparams or args.conf_file):
+        raise ConfigError(
+            "-i/--trained-agent continues an agent with its own hyperparameters: -params and -conf cannot be used"
+        )
     if args.n_timesteps == 0 or args.n_timesteps < -1:
         raise ConfigError(
             f"-n/--n-timesteps must be a positive number of gradient steps (or -1: the config's), got {args.n_timesteps}"
@@ -76,20 +97,65 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _start(args: argparse.Namespace, hyperparams: dict[str, Any], algo_folder: Path, slug: str) -> Start:
-    """Find the run to resume (an unlocked partial folder with the same hyperparameters), else create one."""
+    """
+    Find the run to resume (an unlocked partial folder with the same hyperparameters: its checkpoint is chosen
+    once its lock is held), else create one.
+    """
     if args.trained_agent:
         agent = Path(args.trained_agent)
         return Start(create_partial_run(algo_folder, slug), agent, agent.parent)
     interrupted = find_run(algo_folder, slug, hyperparams, partial=True)
     if interrupted is None:
         return Start(create_partial_run(algo_folder, slug))
-    saved = checkpoints(interrupted)
-    if saved:
-        return Start(interrupted, saved[max(saved)], interrupted)
-    for path in interrupted.iterdir():
-        if path.name != LOCK_FILE:
-            shutil.rmtree(path) if path.is_dir() else path.unlink()
-    return Start(interrupted)
+    return Start(interrupted, history=interrupted, fresh=False)
+
+
+def _starting_model(
+    args: argparse.Namespace, hyperparams: dict[str, Any], buffer: OfflineReplayBuffer, start: Start
+) -> tuple[Start, OfflineAlgorithm]:
+    """
+    The model a run starts from: in a fresh folder, a new model or the trained agent; for an interrupted run, its
+    latest checkpoint that loads (one that does not is named in a warning), or a new model when it has none.
+
+    :return: The start, with the checkpoint chosen, and the model
+    :raise ConfigError: When an interrupted run has checkpoints and none of them loads
+    """
+    if start.fresh:
+        return start, _make_model(args, hyperparams, buffer, start)
+    saved = checkpoints(start.folder)
+    if not saved:
+        over = Start(start.folder, fresh=False)
+        return over, _make_model(args, hyperparams, buffer, over)
+    for path in reversed(saved.values()):
+        resumed = replace(start, model_path=path)
+        try:
+            return resumed, _make_model(args, hyperparams, buffer, resumed)
+        except LOAD_ERRORS as error:
+            _warn(f"the checkpoint {path} cannot be loaded, skipped: {error}")
+    raise ConfigError(
+        f"None of the checkpoints of {start.folder} can be loaded (see the warnings): move them away to start over"
+    )
+
+
+def _continued_arguments(args: argparse.Namespace, history: Path | None) -> argparse.Namespace:
+    """
+    :return: ``args`` with the evaluation settings of the run whose evaluations this one continues (its
+        ``args.yml``), so that ``evaluations.npz`` keeps one shape; a different value asked for is named in a warning
+    """
+    stored_path = None if history is None else history / ARGS_FILE
+    if stored_path is None or not stored_path.is_file():
+        return args
+    stored = load_yaml(stored_path)
+    kept = {key: stored[key] for key in EVALUATION_ARGS if key in stored and stored[key] != getattr(args, key)}
+    for key, value in kept.items():
+        asked = f"--{key.replace('_', '-')} {getattr(args, key)}"
+        _warn(f"{asked} differs from the {value} in {stored_path}, whose evaluations this run continues: using {value}")
+    return argparse.Namespace(**{**vars(args), **kept})
+
+
+def _warn(message: str) -> None:
+    """Print a warning of ``python -m sb3_rlad.train`` on stderr, whatever the verbosity."""
+    print(f"Warning: {message}", file=sys.stderr)
 
 
 def _rows_until(path: Path, until: int) -> tuple[list[str], list[str]] | None:
@@ -107,8 +173,8 @@ def _rows_until(path: Path, until: int) -> tuple[list[str], list[str]] | None:
 
 def _logger(args: argparse.Namespace, folder: Path, start: Start, done: int) -> Logger:
     """The run's logger: stdout (verbose), ``progress.csv`` (continuing an earlier one), TensorBoard events."""
-    previous = None if start.history is None else _rows_until(start.history / "progress.csv", done)
-    progress = CSVOutputFormat(str(folder / "progress.csv"))
+    previous = None if start.history is None else _rows_until(start.history / PROGRESS_FILE, done)
+    progress = CSVOutputFormat(str(folder / PROGRESS_FILE))
     if previous is not None:
         progress.keys = previous[0]
         progress.file.write("\n".join([",".join(previous[0]), *previous[1]]) + "\n")
@@ -117,7 +183,8 @@ def _logger(args: argparse.Namespace, folder: Path, start: Start, done: int) -> 
     if args.verbose >= 1:
         formats.append(HumanOutputFormat(sys.stdout))
     if args.tensorboard_log is not None:
-        tensorboard = Path(args.tensorboard_log) / run_slug(args.env) / folder.name if args.tensorboard_log else folder
+        named = Path(args.tensorboard_log) / run_slug(args.env) / final_folder(folder).name
+        tensorboard = named if args.tensorboard_log else folder
         formats.append(make_output_format("tensorboard", str(tensorboard)))
     return Logger(str(folder), formats)
 
@@ -174,10 +241,6 @@ def _trained_agent_config(
     args: argparse.Namespace, hyperparams: dict[str, Any], done: int, n_timesteps: int
 ) -> dict[str, Any]:
     """The config of a continued agent: its own run's config if it has one, with the total number of steps."""
-    if args.hyperparams or args.conf_file:
-        raise ConfigError(
-            "-i/--trained-agent continues an agent with its own hyperparameters: -params and -conf cannot be used"
-        )
     agent_config = Path(args.trained_agent).parent / CONFIG_FILE
     config = load_yaml(agent_config) if agent_config.is_file() else dict(hyperparams)
     return {**config, "n_timesteps": done + n_timesteps, "seed": hyperparams["seed"]}
@@ -197,46 +260,62 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
     algo_folder, slug = Path(args.log_folder) / args.algo, run_slug(args.env)
     while True:
         start = _start(args, hyperparams, algo_folder, slug)
-        try:
-            with run_lock(start.folder):
-                return _train_in(args, argv, hyperparams, buffer, start)
-        except BlockingIOError:
-            continue  # another process took this interrupted run first
+        with ExitStack() as lock:
+            try:
+                lock.enter_context(run_lock(start.folder))
+            except (BlockingIOError, FileNotFoundError):
+                continue  # another process took (or finished) this interrupted run first
+            return _train_in(args, argv, hyperparams, buffer, start)
 
 
 def _train_in(
     args: argparse.Namespace, argv: Sequence[str], hyperparams: dict[str, Any], buffer: OfflineReplayBuffer, start: Start
 ) -> Path:
-    folder = start.folder
-    model = _make_model(args, hyperparams, buffer, start)
-    done = model.num_timesteps
-    if args.trained_agent:
-        hyperparams = _trained_agent_config(args, hyperparams, done, hyperparams["n_timesteps"])
-    save_yaml(folder / CONFIG_FILE, hyperparams)
-    save_yaml(folder / ARGS_FILE, dict(sorted(vars(args).items())))
-    (folder / "command.txt").write_text(" ".join(["python -m sb3_rlad.train", *argv]) + "\n")
+    """Train in the locked ``start.folder``; a folder this process created is removed if the run fails before learning."""
+    try:
+        start, model = _starting_model(args, hyperparams, buffer, start)
+        args = _continued_arguments(args, start.history)
+        done = model.num_timesteps
+        callbacks = _callbacks(args, start.folder, buffer, hyperparams["seed"], start, done)
+        if args.trained_agent:
+            hyperparams = _trained_agent_config(args, hyperparams, done, hyperparams["n_timesteps"])
+        _write_run_files(args, argv, hyperparams, start)
+        logger = _logger(args, start.folder, start, done)
+    except BaseException:
+        if start.fresh:
+            shutil.rmtree(start.folder)  # the run did not start: its id is free again
+        raise
     if args.verbose >= 1:
         action = f"Resuming from step {done:,}" if start.model_path else "Training"
         print(
-            f"{action} {args.algo} on {buffer.dataset_name}: {hyperparams['n_timesteps']:,} gradient steps, log path {folder}"
+            f"{action} {args.algo} on {buffer.dataset_name}: {hyperparams['n_timesteps']:,} gradient steps, "
+            f"log path {start.folder}"
         )
-    logger = _logger(args, folder, start, done)
     model.set_logger(logger)
     try:
         model.learn(
             hyperparams["n_timesteps"] - done,
-            callback=_callbacks(args, folder, buffer, hyperparams["seed"], start, done),
+            callback=callbacks,
             reset_num_timesteps=start.model_path is None,
             progress_bar=args.progress,
             **({} if args.log_interval < 0 else {"log_interval": args.log_interval}),
         )
-        save_model(model, folder / f"{run_slug(args.env)}.zip")
+        save_model(model, start.folder / f"{run_slug(args.env)}.zip")
     finally:
         logger.close()
-    final = finish_run(folder)
+    final = finish_run(start.folder)
     if args.verbose >= 1:
         print(f"Saved to {final}")
     return final
+
+
+def _write_run_files(args: argparse.Namespace, argv: Sequence[str], hyperparams: dict[str, Any], start: Start) -> None:
+    """Write ``config.yml``, ``args.yml`` and ``command.txt``, after removing what an attempt that starts over wrote."""
+    if start.starts_over:
+        remove_run_files(start.folder, run_slug(args.env))
+    save_yaml(start.folder / CONFIG_FILE, hyperparams)
+    save_yaml(start.folder / ARGS_FILE, dict(sorted(vars(args).items())))
+    (start.folder / COMMAND_FILE).write_text(" ".join(["python -m sb3_rlad.train", *argv]) + "\n")
 
 
 def seeded(seed: int) -> int:

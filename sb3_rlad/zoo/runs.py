@@ -24,8 +24,23 @@ from sb3_rlad.zoo.config import load_yaml, plain_data
 PARTIAL_SUFFIX = ".partial"
 CONFIG_FILE = "config.yml"
 ARGS_FILE = "args.yml"
+COMMAND_FILE = "command.txt"
+PROGRESS_FILE = "progress.csv"
 LOCK_FILE = ".lock"
 CHECKPOINT_PATTERN = re.compile(r"rl_model_(\d+)_steps\.zip")
+# What a run writes into its folder besides its final model (glob patterns)
+RUN_FILES = (
+    CONFIG_FILE,
+    ARGS_FILE,
+    COMMAND_FILE,
+    PROGRESS_FILE,
+    "evaluations.npz",
+    "best_model.zip",
+    "best_model.detector.pt",
+    "rl_model_*_steps.zip",
+    "rl_model_*_steps.detector.pt",
+    "events.out.tfevents.*",
+)
 
 
 def run_slug(env_key: str) -> str:
@@ -124,6 +139,21 @@ def finish_run(partial: Path) -> Path:
     final = final_folder(partial)
     partial.rename(final)
     return final
+
+
+def remove_run_files(partial: Path, slug: str) -> None:
+    """
+    Remove what a run wrote into its partial folder, so that it can start over; other files (a user's) stay.
+
+    :param partial: The folder (the caller holds its lock)
+    :param slug: The dataset slug, which names the final model
+    """
+    patterns = [*RUN_FILES, f"{slug}.zip", f"{slug}.detector.pt"]
+    # atomic_path's temporaries, left by a killed process: ".<name>.<random>"
+    for pattern in [*patterns, *(f".{pattern}.*" for pattern in patterns)]:
+        for path in partial.glob(pattern):
+            if path.is_file():
+                path.unlink()
 
 
 def same_config(folder: Path, hyperparams: dict[str, Any]) -> bool:
