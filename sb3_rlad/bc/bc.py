@@ -97,6 +97,9 @@ class BC(OfflineAlgorithm, _OffPolicyHost):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": DeterministicPolicy}
+    finetune_blocker: ClassVar[str | None] = (
+        "behaviour cloning has no reward or critic to improve with online data (fine-tune IQL or TD3BC)"
+    )
     policy: ActorPolicy
     actor: DeterministicActor | GaussianActor
 

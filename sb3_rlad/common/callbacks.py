@@ -10,6 +10,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_rlad.common.files import atomic_path
+from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.reference_scores import ReferenceScores
 
@@ -22,7 +23,8 @@ class OfflineEvalCallback(EvalCallback):
     default: the D4RL / CORL protocol is 10 episodes every 5,000 steps), logs ``eval/mean_reward``,
     ``eval/normalized_score`` and ``eval/best_normalized_score``, keeps the ``last_*`` and
     ``best_*`` values, saves the best model and writes ``evaluations.npz`` (SB3's ``timesteps``,
-    ``results``, ``ep_lengths`` plus ``normalized_scores``) atomically, so an interrupted run never
+    ``results``, ``ep_lengths`` plus ``normalized_scores`` and ``online_timesteps``, the environment steps of
+    fine-tuning before each evaluation: 0 for those of the offline phase) atomically, so an interrupted run never
     leaves a half-written file. Works with ``StopTrainingOnNoModelImprovement`` and the other
     callbacks that SB3's ``EvalCallback`` accepts.
 
@@ -73,6 +75,7 @@ class OfflineEvalCallback(EvalCallback):
         )
         self.reference_scores = reference_scores
         self.evaluations_normalized: list[list[float]] = []
+        self.evaluations_online: list[int] = []
         self.last_normalized_score = -np.inf
         self.best_normalized_score = -np.inf
 
@@ -90,6 +93,8 @@ class OfflineEvalCallback(EvalCallback):
             self.evaluations_results = evaluations["results"][keep].tolist()
             self.evaluations_length = evaluations["ep_lengths"][keep].tolist()
             self.evaluations_normalized = evaluations["normalized_scores"][keep].tolist()
+            online = evaluations["online_timesteps"] if "online_timesteps" in evaluations else np.zeros(len(keep), int)
+            self.evaluations_online = online[keep].tolist()
         if self.evaluations_timesteps:
             mean_rewards = np.mean(self.evaluations_results, axis=1)
             mean_scores = np.mean(self.evaluations_normalized, axis=1)
@@ -101,6 +106,8 @@ class OfflineEvalCallback(EvalCallback):
         super()._init_callback()
         if self.reference_scores is None:
             dataset = getattr(self.model, "replay_buffer", None)
+            if isinstance(dataset, MixedReplayBuffer):
+                dataset = dataset.dataset
             self.reference_scores = dataset.reference_scores if isinstance(dataset, OfflineReplayBuffer) else None
         if self.reference_scores is None:
             raise ValueError("OfflineEvalCallback needs reference scores: the dataset has none, pass reference_scores=")
@@ -123,6 +130,7 @@ class OfflineEvalCallback(EvalCallback):
         self.evaluations_results.append(returns)
         self.evaluations_length.append(lengths)
         self.evaluations_normalized.append(scores.tolist())
+        self.evaluations_online.append(int(getattr(self.model, "online_timesteps", 0)))
         if self.log_path is not None:
             self._save_evaluations()
 
@@ -164,6 +172,7 @@ class OfflineEvalCallback(EvalCallback):
             "results": np.asarray(self.evaluations_results),
             "ep_lengths": np.asarray(self.evaluations_length),
             "normalized_scores": np.asarray(self.evaluations_normalized),
+            "online_timesteps": np.asarray(self.evaluations_online, dtype=np.int64),
         }
         with atomic_path(f"{self.log_path}.npz") as partial:
             np.savez(partial, **arrays)

@@ -4,17 +4,26 @@ from collections.abc import Sequence
 from typing import Any, ClassVar, Literal, TypeAlias, TypeVar
 
 import minari
+import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, ReplayBufferSamples, RolloutReturn, TrainFreq
+from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.type_aliases import (
+    GymEnv,
+    MaybeCallback,
+    ReplayBufferSamples,
+    RolloutReturn,
+    TrainFreq,
+)
 from stable_baselines3.common.utils import get_device, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rlad.common.env_util import make_env
 from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, unsupported_reason
 from sb3_rlad.common.losses import weighted_mean
+from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.safe_load import LITERALS_KEY, literal_objects, safe_custom_objects
 from sb3_rlad.common.target_update import TargetUpdater
@@ -83,6 +92,10 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
 
     # Whether _update(data, noise..., update flags..., optimizers...) can run compiled (compile_update)
     compilable: ClassVar[bool] = False
+    # Why the algorithm cannot continue online with finetune(), or None if it can
+    finetune_blocker: ClassVar[str | None] = None
+    # Standard deviation of the Gaussian exploration noise finetune() adds to a deterministic policy (0: none)
+    exploration_noise_std: ClassVar[float] = 0.0
 
     # Set by the host algorithm's _setup_model() (SAC, TD3, TQC, CrossQ)
     critic: Any
@@ -110,6 +123,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if compile_update is True and not self.compilable:
             raise ValueError(f"{type(self).__name__} has no compiled update: compile_update must be False or 'auto'")
         self.compile_update = compile_update
+        # The num_timesteps at which fine-tuning began (None: the model has only trained offline)
+        self.finetune_start: int | None = None
+        self.finetune_buffer_size = 1_000_000
         self.max_abs_q = max_abs_q
         self.divergence_check_interval = divergence_check_interval
         self.fused_optimizers = fused_optimizers
@@ -211,9 +227,10 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     @property
     def dataset(self) -> OfflineReplayBuffer:
         """:return: The offline dataset the model trains on"""
-        if not isinstance(self.replay_buffer, OfflineReplayBuffer):
+        buffer = self.replay_buffer.dataset if isinstance(self.replay_buffer, MixedReplayBuffer) else self.replay_buffer
+        if not isinstance(buffer, OfflineReplayBuffer):
             raise ValueError(f"This {type(self).__name__} has no dataset: pass dataset= to load() or call set_dataset()")
-        return self.replay_buffer
+        return buffer
 
     # The training loop
 
@@ -221,8 +238,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self.policy.set_training_mode(True)
         self._update_learning_rate(self._optimizers())
         self._adam_tensors = []  # taken again, with this call's learning rates, at the first compiled step
+        buffer = self.replay_buffer if isinstance(self.replay_buffer, MixedReplayBuffer) else self.dataset
         for _ in range(gradient_steps):
-            self._gradient_step(self.dataset.sample(batch_size))
+            self._gradient_step(buffer.sample(batch_size))
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         """One update of the algorithm on a batch, logged with :meth:`record_update`."""
@@ -408,9 +426,13 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     ) -> RolloutReturn:
         """
         Offline stand-in for collecting experience: one gradient step on the dataset, then the callbacks.
+        While fine-tuning (:meth:`finetune`), SB3's own collection of ``train_freq`` env steps, always with the
+        policy (``learning_starts`` only delays the updates, see :meth:`finetune`).
 
         :return: One "step" done, no episode, and whether the callbacks let training continue
         """
+        if isinstance(replay_buffer, MixedReplayBuffer):
+            return super().collect_rollouts(env, callback, train_freq, replay_buffer, action_noise, 0, log_interval)
         callback.on_rollout_start()
         self.train(gradient_steps=1, batch_size=self.batch_size)
         self.num_timesteps += 1
@@ -449,6 +471,113 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
         self.check_divergence()
         return self
+
+    def finetune(
+        self: SelfOfflineAlgorithm,
+        total_timesteps: int,
+        env: GymEnv | str | None = None,
+        callback: MaybeCallback = None,
+        *,
+        offline_fraction: float = 0.5,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 0,
+        train_freq: int = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        log_interval: int = 4,
+        tb_log_name: str = "finetune",
+        progress_bar: bool = False,
+    ) -> SelfOfflineAlgorithm:
+        """
+        Continue training online: SB3's off-policy loop on ``env``, each batch drawn from the dataset and the
+        agent's own transitions (:class:`~sb3_rlad.common.mixed_buffer.MixedReplayBuffer`).
+
+        ``total_timesteps`` counts environment steps, as SB3 does online; ``num_timesteps`` goes on from the offline
+        phase's count (``finetune_start`` records where fine-tuning began), so callbacks, the logger and
+        :class:`~sb3_rlad.common.callbacks.OfflineEvalCallback` continue their curves. The algorithm's update is the
+        same as offline (its loss, the RLAD terms of an RLAD model). A second call continues the fine-tuning (its
+        buffer settings are those of the first call); after :meth:`load`, :meth:`load_replay_buffer` restores the
+        online transitions.
+
+        :param total_timesteps: Environment steps to take (a multiple of ``train_freq * n_envs``)
+        :param env: Environment to collect in; default: the model's (the dataset's env, with its transforms)
+        :param callback: Callback(s) called at every environment step
+        :param offline_fraction: Share of each batch drawn from the dataset (0.5: symmetric sampling; 0: online only)
+        :param buffer_size: Capacity of the online part of the replay buffer
+        :param learning_starts: Environment steps collected with the pretrained policy before the first update
+        :param train_freq: Environment steps between two training phases
+        :param gradient_steps: Gradient steps of each training phase
+        :param action_noise: Exploration noise; default: the model's, else for a deterministic policy (TD3 family)
+            Gaussian noise of std :attr:`exploration_noise_std` (0.1, TD3's), else none
+        :param log_interval: Episodes between two dumps of the logger, as in SB3
+        :param tb_log_name: Name of the run for TensorBoard logging
+        :param progress_bar: Display a progress bar using tqdm and rich
+        :return: The fine-tuned model
+        """
+        if self.finetune_blocker is not None:
+            raise NotImplementedError(f"{type(self).__name__} cannot be fine-tuned online: {self.finetune_blocker}")
+        if env is not None:
+            self.set_env(_dataset_env(self.dataset, env) if isinstance(env, str) else env)
+        self._check_finetune_steps(total_timesteps, train_freq, gradient_steps, learning_starts)
+        if not isinstance(self.replay_buffer, MixedReplayBuffer):
+            self.replay_buffer = MixedReplayBuffer(self.dataset, buffer_size, offline_fraction, self.n_envs)
+            self.finetune_buffer_size = buffer_size
+        if self.finetune_start is None:
+            self.finetune_start = self.num_timesteps
+            self.learning_starts = self.num_timesteps + learning_starts
+        self.train_freq, self.gradient_steps = (train_freq, "step"), gradient_steps
+        self._convert_train_freq()
+        if action_noise is not None:
+            self.action_noise = action_noise
+        elif self.action_noise is None and self.exploration_noise_std > 0:
+            n_actions = get_action_dim(self.action_space)
+            self.action_noise = NormalActionNoise(np.zeros(n_actions), np.full(n_actions, self.exploration_noise_std))
+        if self.compile_update == "auto":
+            n_updates = total_timesteps // (train_freq * self.n_envs) * gradient_steps
+            self._use_compiled_update(n_updates >= COMPILE_MIN_STEPS and self._compile_blocker() is None)
+        OffPolicyAlgorithm.learn(self, total_timesteps, callback, log_interval, tb_log_name, False, progress_bar)
+        self.check_divergence()
+        return self
+
+    def _check_finetune_steps(self, total_timesteps: int, train_freq: int, gradient_steps: int, learning_starts: int) -> None:
+        for name, value, minimum in (
+            ("total_timesteps", total_timesteps, 1),
+            ("train_freq", train_freq, 1),
+            ("gradient_steps", gradient_steps, 0),
+            ("learning_starts", learning_starts, 0),
+        ):
+            if not (isinstance(value, int) and value >= minimum):
+                raise ValueError(f"finetune(): {name} must be a whole number >= {minimum}, got {value!r}")
+        if total_timesteps % (train_freq * self.n_envs):
+            raise ValueError(
+                f"finetune(): total_timesteps ({total_timesteps}) must be a multiple of train_freq * n_envs "
+                f"({train_freq} * {self.n_envs}), so that exactly that many environment steps are taken"
+            )
+
+    @property
+    def online_timesteps(self) -> int:
+        """:return: Environment steps taken by :meth:`finetune` so far"""
+        return 0 if self.finetune_start is None else self.num_timesteps - self.finetune_start
+
+    def save_replay_buffer(self, path: Any) -> None:
+        """
+        Save the online transitions of fine-tuning (the dataset is not copied: :meth:`load_replay_buffer` takes it
+        from the model), as a weights-only torch file.
+
+        :param path: The file
+        """
+        if not isinstance(self.replay_buffer, MixedReplayBuffer):
+            raise ValueError(f"This {type(self).__name__} holds no online transitions: it has not been fine-tuned")
+        self.replay_buffer.save(path)
+
+    def load_replay_buffer(self, path: Any, truncate_last_traj: bool = True) -> None:
+        """
+        Restore the online transitions saved by :meth:`save_replay_buffer`, beside the model's dataset.
+
+        :param path: The file
+        :param truncate_last_traj: Unused (SB3's argument for its optimized buffers)
+        """
+        self.replay_buffer = MixedReplayBuffer.load(path, self.dataset, self.finetune_buffer_size, self.n_envs)
 
     @classmethod
     def load(  # type: ignore[override]

@@ -236,6 +236,11 @@ class OfflineReplayBuffer(ReplayBuffer):
         """:return: 1.0 where the transition ends in a terminal state, shape (n, 1)"""
         return self._split(self._data)[4]
 
+    @property
+    def row_width(self) -> int:
+        """:return: Number of float32 columns of a stored transition (``[obs | next_obs | actions | reward | done]``)"""
+        return sum(self._columns)
+
     def _split(self, rows: th.Tensor) -> tuple[th.Tensor, ...]:
         return th.split(rows, list(self._columns), dim=1)
 
@@ -247,14 +252,23 @@ class OfflineReplayBuffer(ReplayBuffer):
         :param env: Must be None: normalization is one of the buffer's own transforms
         :return: The batch, float32 tensors on the buffer's device; rewards and dones of shape (batch_size, 1)
         """
-        indices = th.randint(self.buffer_size, (batch_size,), device=self.device)
-        return self._get_samples(indices, env)
+        if env is not None:
+            raise ValueError("OfflineReplayBuffer does not use VecNormalize: pass normalize_observations=True when loading")
+        return self.as_samples(self.sample_rows(batch_size))
+
+    def sample_rows(self, batch_size: int) -> th.Tensor:
+        """:return: ``batch_size`` stored rows drawn uniformly with replacement, shape (batch_size, row_width)"""
+        return self._data[th.randint(self.buffer_size, (batch_size,), device=self.device)]
+
+    def as_samples(self, rows: th.Tensor) -> ReplayBufferSamples:
+        """:return: Rows of the buffer's layout as SB3's batch"""
+        obs, next_obs, actions, rewards, dones = self._split(rows)
+        return ReplayBufferSamples(obs, actions, next_obs, dones, rewards)
 
     def _get_samples(self, batch_inds: np.ndarray | th.Tensor, env: VecNormalize | None = None) -> ReplayBufferSamples:
         if env is not None:
             raise ValueError("OfflineReplayBuffer does not use VecNormalize: pass normalize_observations=True when loading")
-        obs, next_obs, actions, rewards, dones = self._split(self._data[th.as_tensor(batch_inds, device=self.device)])
-        return ReplayBufferSamples(obs, actions, next_obs, dones, rewards)
+        return self.as_samples(self._data[th.as_tensor(batch_inds, device=self.device)])
 
     def add(self, *args: Any, **kwargs: Any) -> None:
         raise TypeError(

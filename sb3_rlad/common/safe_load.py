@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import FloatSchedule
 
@@ -47,6 +48,9 @@ def literal_objects(model: BaseAlgorithm) -> dict[str, Any]:
         space = getattr(model, key)
         if isinstance(space, spaces.Box):
             literals[key] = {"low": space.low.tolist(), "high": space.high.tolist(), "dtype": str(space.dtype)}
+    action_noise = getattr(model, "action_noise", None)
+    if isinstance(action_noise, NormalActionNoise):
+        literals["action_noise"] = {"mean": action_noise._mu.tolist(), "sigma": action_noise._sigma.tolist()}
     train_freq = getattr(model, "train_freq", None)
     if isinstance(train_freq, TrainFreq):
         literals["train_freq"] = [train_freq.frequency, train_freq.unit.value]
@@ -82,6 +86,7 @@ def safe_custom_objects(algorithm: type[BaseAlgorithm], path: Any) -> dict[str, 
         "policy_class": lambda: _policy_class(name, algorithm, literals),
         "lr_schedule": lambda: _lr_schedule(name, data),
         "train_freq": lambda: _train_freq(name, literals),
+        "action_noise": lambda: _action_noise(name, literals),
         "policy_kwargs": lambda: _policy_kwargs(name, literals),
         "replay_buffer_class": lambda: None,  # the algorithm's own default (offline algorithms hold no SB3 buffer)
         **{key: (lambda: None) for key in RUNTIME_STATE},
@@ -172,6 +177,17 @@ def _lr_schedule(name: str, data: dict[str, Any]) -> FloatSchedule:
     if not isinstance(learning_rate, int | float) or isinstance(learning_rate, bool):
         raise UnsafeModelFileError(f"{name} holds a learning-rate schedule that is no constant: {TRUSTED_ADVICE}")
     return FloatSchedule(float(learning_rate))
+
+
+def _action_noise(name: str, literals: dict[str, Any]) -> NormalActionNoise:
+    literal = _literal(name, literals, "action_noise")
+    try:
+        mean, sigma = np.asarray(literal["mean"], dtype=np.float64), np.asarray(literal["sigma"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as error:
+        raise UnsafeModelFileError(f"{name}: action_noise is not a literal Gaussian noise (mean, sigma)") from error
+    if mean.shape != sigma.shape or not (np.isfinite(mean).all() and np.isfinite(sigma).all() and (sigma >= 0).all()):
+        raise UnsafeModelFileError(f"{name}: action_noise has mean {mean.tolist()} and sigma {sigma.tolist()}")
+    return NormalActionNoise(mean, sigma)
 
 
 def _train_freq(name: str, literals: dict[str, Any]) -> TrainFreq:

@@ -83,6 +83,8 @@ class IQL(GaussianBC):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": IQLPolicy}
+    # IQL's online fine-tuning continues with its own losses, as in its paper
+    finetune_blocker = None
     policy: IQLPolicy
     critic: ContinuousCritic
     critic_target: ContinuousCritic

@@ -39,6 +39,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
     }
 
     compilable = True
+    exploration_noise_std = 0.1
 
     def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
         return [self.actor.optimizer, self.critic.optimizer]
