@@ -1,13 +1,14 @@
 """Anomaly detectors on (observation, action) pairs, the first stage of RLAD."""
 
 from sb3_rlad.detectors.action_density import ActionDensity
-from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
+from sb3_rlad.detectors.base import BaseDetector
 from sb3_rlad.detectors.dagmm import DAGMM
 from sb3_rlad.detectors.deep_svdd import DeepSVDD
 from sb3_rlad.detectors.networks import mlp
 from sb3_rlad.detectors.pyod_adapter import PyODDetector
 from sb3_rlad.detectors.registry import DetectorFileError, load_detector, make_detector, register_detector
 from sb3_rlad.detectors.rnd import RND
+from sb3_rlad.detectors.training import TrainingConfig
 from sb3_rlad.detectors.vae import VAE
 
 register_detector("deep_svdd", DeepSVDD)

@@ -4,8 +4,9 @@ from typing import Any, ClassVar
 
 import torch as th
 
-from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
+from sb3_rlad.detectors.base import BaseDetector
 from sb3_rlad.detectors.networks import action_mixture, mixture_density_network
+from sb3_rlad.detectors.training import TrainingConfig
 
 
 class ActionDensity(BaseDetector):

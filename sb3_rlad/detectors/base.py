@@ -1,14 +1,12 @@
-"""Base class of the anomaly detectors: data handling, training loop, calibration, weights and saving."""
+"""The anomaly detectors' contract and life cycle: fit, score, calibrate, save and restore."""
 
 import inspect
 import math
 import os
 import time
-import warnings
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, NamedTuple, TypeVar, Union
+from collections.abc import Callable
+from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 import torch as th
@@ -16,49 +14,27 @@ from stable_baselines3.common.utils import get_device
 from torch import nn
 
 from sb3_rlad.common.files import atomic_path
-from sb3_rlad.detectors.networks import ActionMixture, action_mixture, mixture_density_network
+from sb3_rlad.detectors.action_model import ACTION_MODEL_BATCH_SIZE, ACTION_MODEL_LR, ResidualActionModel
+from sb3_rlad.detectors.inputs import (
+    ArrayLike,
+    DetectorData,
+    atanh_of_actions,
+    concat_pair,
+    split_pairs,
+    standardization,
+    training_data,
+)
+from sb3_rlad.detectors.training import CHUNK_SIZE, LossFunction, TrainingConfig, check_progress_bar, run_phase, seeded
 
-if TYPE_CHECKING:
-    from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-
-try:
-    from tqdm import TqdmExperimentalWarning
-
-    warnings.filterwarnings("ignore", category=TqdmExperimentalWarning)
-    from tqdm.rich import tqdm
-except ImportError:
-    tqdm = None
-
-SelfBaseDetector = TypeVar("SelfBaseDetector", bound="BaseDetector")
-ArrayLike = np.ndarray | th.Tensor
-DetectorData = Union[tuple[ArrayLike, ArrayLike], "OfflineReplayBuffer"]
-LossFunction = Callable[[th.Tensor], th.Tensor]
-ActionFeatures = Literal["raw", "residual"]
+# Re-exported for tests/test_detectors.py, which imports it from this module
+from sb3_rlad.detectors.training import _EarlyStopping as _EarlyStopping
 
 FILE_FORMAT = "sb3_rlad.detector"
 # Version 2 added the action dimension (the observation/action split of the inputs)
 FORMAT_VERSION = 2
-# Features with a smaller standard deviation are only centred, not scaled
-MIN_INPUT_STD = 1e-6
-# Samples per chunk when a whole data set goes through a network without gradients
-CHUNK_SIZE = 65_536
-# The Gaussian action model of action_features="residual": hidden widths (ReLU), log-std bounds (standardized
-# action units), and its own optimizer settings, whatever the detector's
-ACTION_MODEL_HIDDEN_SIZES = (256, 256)
-ACTION_MODEL_LOG_STD_BOUNDS = (-5.0, 2.0)
-ACTION_MODEL_BATCH_SIZE = 256
-ACTION_MODEL_LR = 1e-3
-# atanh_actions=True: actions are clipped to this bound before the atanh (atanh(1 - 1e-6) = 7.25)
-ATANH_BOUND = 1.0 - 1e-6
 
-
-class TrainingConfig(NamedTuple):
-    """Optimization settings of one ``fit()`` call, shared by its training phases."""
-
-    epochs: int | None
-    batch_size: int
-    lr: float
-    progress_bar: bool
+SelfBaseDetector = TypeVar("SelfBaseDetector", bound="BaseDetector")
+ActionFeatures = Literal["raw", "residual"]
 
 
 class BaseDetector(nn.Module, ABC):
@@ -74,9 +50,10 @@ class BaseDetector(nn.Module, ABC):
     :param patience: Epochs without a validation improvement before training stops
     :param weight_decay: L2 penalty of the optimizer
     :param action_features: ``"raw"``: the detector sees the standardized (s, a) pairs (the paper's inputs);
-        ``"residual"``: ``fit()`` first fits a Gaussian action model ``N(mu(s), diag sigma(s)^2)`` (an MLP
-        with ``ACTION_MODEL_HIDDEN_SIZES``, maximum likelihood) and the detector sees ``(s, (a - mu(s)) / sigma(s))``
-        instead, so an action that is typical on its own but not at its state lies far from the data
+        ``"residual"``: ``fit()`` first fits a Gaussian action model ``N(mu(s), diag sigma(s)^2)``
+        (:class:`~sb3_rlad.detectors.action_model.ResidualActionModel`) and the detector sees
+        ``(s, (a - mu(s)) / sigma(s))`` instead, so an action that is typical on its own but not at its state lies
+        far from the data
     :param atanh_actions: Model ``atanh(a)`` instead of ``a``: for actions in [-1, 1] (an ``OfflineReplayBuffer``
         rescales them so) from tanh-squashed policies such as SAC's, which are Gaussian before the tanh. It
         stretches the region near the bounds where such behaviour concentrates; an action exactly at a bound,
@@ -115,7 +92,7 @@ class BaseDetector(nn.Module, ABC):
         self.weight_decay = weight_decay
         self.action_features = action_features
         self.atanh_actions = atanh_actions
-        self.action_model: nn.Module | None = None
+        self.action_model: ResidualActionModel | None = None
         self.input_dim: int | None = None
         self.action_dim: int | None = None
         self.register_buffer("input_mean", th.zeros(0), persistent=False)
@@ -191,20 +168,18 @@ class BaseDetector(nn.Module, ABC):
         :param progress_bar: Show a progress bar (tqdm and rich)
         :return: This detector
         """
-        if progress_bar and tqdm is None:
-            raise ImportError("The progress bar needs tqdm and rich: pip install tqdm rich")
+        check_progress_bar(progress_bar)
         device = get_device(device)
-        inputs, self.action_dim = self._as_training_inputs(data, device)
-        if self.atanh_actions:
-            inputs = self._atanh_of_actions(inputs, check_range=True)
+        pairs = training_data(data, device)
+        inputs = atanh_of_actions(pairs.inputs, pairs.action_dim, check_range=True) if self.atanh_actions else pairs.inputs
         batch_size = batch_size or self.default_batch_size
         lr = lr or self.default_lr
         start = time.perf_counter()
         self.calibration_stats = {}
         config = TrainingConfig(epochs, batch_size, lr, progress_bar)
-        with _seeded(seed, device):
+        with seeded(seed, device):
             self._set_standardization(inputs)
-            self._build_networks(inputs.shape[1])
+            self._build_networks(inputs.shape[1], pairs.action_dim)
             self.to(device)
             train, validation = self._split((inputs - self.input_mean) / self.input_std)
             history = self._fit_action_model(train, validation, config)
@@ -287,10 +262,7 @@ class BaseDetector(nn.Module, ABC):
         :param checkpoint: The dictionary ``save()`` writes
         :param device: Device to put the detector on
         """
-        input_dim = checkpoint["input_dim"]
-        self.action_dim = checkpoint["action_dim"]
-        self._build_networks(input_dim)
-        self.input_dim = input_dim
+        self._build_networks(checkpoint["input_dim"], checkpoint["action_dim"])
         self.input_mean = checkpoint["input_stats"]["mean"].float()
         self.input_std = checkpoint["input_stats"]["std"].float()
         self.load_state_dict(checkpoint["state_dict"])
@@ -334,10 +306,10 @@ class BaseDetector(nn.Module, ABC):
     ) -> list[float]:
         """
         Adam on ``loss_fn`` over shuffled mini-batches (the last incomplete one dropped), with early stopping
-        on the validation loss; the parameters of the best validation epoch are restored.
+        (``patience``) on the validation loss; the detector's state of the best validation epoch is restored.
 
         :param loss_fn: Mean loss of a batch of standardized inputs
-        :param parameters: Parameters to optimize
+        :param parameters: Parameters to optimize (with ``weight_decay``)
         :param train: Standardized training inputs
         :param validation: Standardized validation inputs (empty: no early stopping)
         :param config: Epochs (None: ``_default_epochs``), batch size, learning rate, progress bar
@@ -347,43 +319,20 @@ class BaseDetector(nn.Module, ABC):
             (``default_gradient_steps`` if None)
         :return: Validation loss (or last training loss without validation data) per epoch
         """
-        batch_size = config.batch_size
-        epochs = self._default_epochs(len(train), batch_size, gradient_steps) if config.epochs is None else config.epochs
-        optimizer = th.optim.Adam(parameters, lr=config.lr, weight_decay=self.weight_decay)
-        steps_per_epoch = max(1, len(train) // batch_size)
-        early_stopping = _EarlyStopping(self, self.patience) if len(validation) > 0 else None
-        history: list[float] = []
-        with _progress(config.progress_bar, epochs * steps_per_epoch, description) as pbar:
-            for _ in range(epochs):
-                self.train()
-                order = th.randperm(len(train), device=train.device)[: steps_per_epoch * batch_size]
-                for indices in order.split(batch_size):
-                    loss = loss_fn(train[indices])
-                    optimizer.zero_grad(set_to_none=True)
-                    loss.backward()
-                    optimizer.step()
-                    if pbar is not None:
-                        pbar.update(1)
-                if on_epoch_end is not None:
-                    on_epoch_end()
-                if early_stopping is None:
-                    history.append(loss.item())
-                    continue
-                history.append(self._mean_loss(loss_fn, validation))
-                if pbar is not None:
-                    pbar.set_postfix(validation_loss=history[-1])
-                if early_stopping.should_stop(history[-1]):
-                    break
-        if early_stopping is not None:
-            early_stopping.restore_best()
-        return history
+        if config.epochs is None:
+            config = config._replace(epochs=self._default_epochs(len(train), config.batch_size, gradient_steps))
+        return run_phase(
+            self, loss_fn, parameters, train, validation, config, description, self.patience, self.weight_decay, on_epoch_end
+        )
 
-    @th.no_grad()
-    def _mean_loss(self, loss_fn: LossFunction, inputs: th.Tensor) -> float:
-        """Mean of ``loss_fn`` over chunks of ``inputs`` in evaluation mode."""
-        self.eval()
-        total = sum(loss_fn(chunk) * len(chunk) for chunk in inputs.split(CHUNK_SIZE))
-        return float(total) / len(inputs)
+    def _split_pairs(self, inputs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """(observations, actions) columns of concatenated rows."""
+        assert self.action_dim is not None
+        return split_pairs(inputs, self.action_dim)
+
+    def _set_standardization(self, inputs: th.Tensor) -> None:
+        """Store the per-feature mean and std of the training inputs."""
+        self.input_mean, self.input_std = standardization(inputs)
 
     # ----- internals -----
 
@@ -391,72 +340,23 @@ class BaseDetector(nn.Module, ABC):
         if not self.is_fitted:
             raise RuntimeError(f"This {type(self).__name__} is not fitted: call fit() first or use load_detector()")
 
-    def _as_training_inputs(self, data: DetectorData, device: th.device) -> tuple[th.Tensor, int]:
-        """Concatenate (observation, action) training pairs into one float32 tensor on ``device``; return it and action_dim."""
-        if isinstance(data, tuple | list):
-            if len(data) != 2:
-                raise ValueError(f"Expected an (observations, actions) pair, got a sequence of length {len(data)}")
-            observations, actions = data
-        else:
-            observations, actions = data.observations[: data.size()], data.actions[: data.size()]
-        inputs = _concat_pair(observations, actions, device)
-        if len(inputs) < 2:
-            raise ValueError(f"Need at least 2 (observation, action) pairs to fit a detector, got {len(inputs)}")
-        if not bool(th.isfinite(inputs).all()):
-            raise ValueError("The training data contains NaN or infinite values")
-        return inputs, int(th.as_tensor(actions).shape[1])
+    def _build_networks(self, input_dim: int, action_dim: int) -> None:
+        """
+        Create the action model (``action_features="residual"``) and the detector's networks.
 
-    def _concat_inputs(self, observations: ArrayLike, actions: ArrayLike) -> th.Tensor:
-        """Concatenated inputs for scoring, checked against the fitted input dimension."""
-        self._check_fitted()
-        inputs = _concat_pair(observations, actions, self.device)
-        if inputs.shape[1] != self.input_dim:
-            raise ValueError(
-                f"The detector takes observation + action dimension {self.input_dim}, "
-                f"got {observations.shape[1]} + {actions.shape[1]} = {inputs.shape[1]}"
-            )
-        return self._atanh_of_actions(inputs) if self.atanh_actions else inputs
-
-    def _atanh_of_actions(self, inputs: th.Tensor, check_range: bool = False) -> th.Tensor:
-        """Concatenated rows with ``atanh`` of the actions clipped to +-``ATANH_BOUND``."""
-        observations, actions = self._split_pairs(inputs)
-        if check_range:
-            largest, column = actions.abs().max(dim=0).values.max(dim=0)
-            if largest > 1.0 + 1e-6:
-                raise ValueError(
-                    "atanh_actions=True needs actions in [-1, 1] (an OfflineReplayBuffer's rescaled actions), "
-                    f"but action column {int(column)} reaches {float(largest):.4g}"
-                )
-        return th.cat((observations, th.atanh(actions.clamp(-ATANH_BOUND, ATANH_BOUND))), dim=1)
-
-    def _set_standardization(self, inputs: th.Tensor) -> None:
-        self.input_dim = inputs.shape[1]
-        std, mean = th.std_mean(inputs.double(), dim=0)
-        self.input_mean = mean.float()
-        self.input_std = th.where(std < MIN_INPUT_STD, th.ones_like(std), std).float()
+        :param input_dim: Number of input features
+        :param action_dim: How many of them, the last ones, are the action
+        """
+        self.input_dim, self.action_dim = input_dim, action_dim
+        if self.action_features == "residual":
+            self.action_model = ResidualActionModel(input_dim - action_dim, action_dim)
+        self._build(input_dim)
 
     def _split(self, inputs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """Random (train, validation) split of the rows."""
         n_validation = int(len(inputs) * self.validation_fraction)
         order = th.randperm(len(inputs), device=inputs.device)
         return inputs[order[n_validation:]], inputs[order[:n_validation]]
-
-    def _build_networks(self, input_dim: int) -> None:
-        if self.action_features == "residual":
-            assert self.action_dim is not None
-            self.action_model = mixture_density_network(
-                input_dim - self.action_dim, self.action_dim, ACTION_MODEL_HIDDEN_SIZES, n_components=1
-            )
-        self._build(input_dim)
-
-    def _action_distribution(self, observations: th.Tensor) -> ActionMixture:
-        """The action model's Gaussian (one component) at standardized observations."""
-        assert self.action_model is not None
-        return action_mixture(self.action_model, observations, 1, *ACTION_MODEL_LOG_STD_BOUNDS)
-
-    def _action_model_loss(self, standardized: th.Tensor) -> th.Tensor:
-        observations, actions = self._split_pairs(standardized)
-        return -self._action_distribution(observations).log_likelihood(actions).mean()
 
     def _fit_action_model(self, train: th.Tensor, validation: th.Tensor, config: TrainingConfig) -> dict[str, Any]:
         """
@@ -466,31 +366,28 @@ class BaseDetector(nn.Module, ABC):
         if self.action_model is None:
             return {}
         losses = self._run_phase(
-            self._action_model_loss,
+            self.action_model.loss,
             list(self.action_model.parameters()),
             train,
             validation,
             config._replace(batch_size=ACTION_MODEL_BATCH_SIZE, lr=ACTION_MODEL_LR),
             "Action model",
         )
-        self.eval()
         for standardized in (train, validation):
-            for chunk in standardized.split(CHUNK_SIZE):
-                self._split_pairs(chunk)[1].copy_(self._action_residuals(chunk))
+            self.action_model.replace_actions_by_residuals(standardized)
         return {"action_model_losses": losses}
 
-    @th.no_grad()
-    def _action_residuals(self, standardized: th.Tensor) -> th.Tensor:
-        """``(a - mu(s)) / sigma(s)`` of standardized (s, a) rows under the action model."""
-        observations, actions = self._split_pairs(standardized)
-        distribution = self._action_distribution(observations)
-        return (actions - distribution.means[:, 0]) * th.exp(-distribution.log_stds[:, 0])
-
-    def _split_pairs(self, inputs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """(observations, actions) columns of concatenated rows."""
+    def _concat_inputs(self, observations: ArrayLike, actions: ArrayLike) -> th.Tensor:
+        """Concatenated inputs for scoring, checked against the fitted input dimension."""
+        self._check_fitted()
         assert self.action_dim is not None
-        n_obs = inputs.shape[1] - self.action_dim
-        return inputs[:, :n_obs], inputs[:, n_obs:]
+        inputs = concat_pair(observations, actions, self.device)
+        if inputs.shape[1] != self.input_dim:
+            raise ValueError(
+                f"The detector takes observation + action dimension {self.input_dim}, "
+                f"got {observations.shape[1]} + {actions.shape[1]} = {inputs.shape[1]}"
+            )
+        return atanh_of_actions(inputs, self.action_dim) if self.atanh_actions else inputs
 
     def _score_inputs(self, inputs: th.Tensor) -> th.Tensor:
         """
@@ -501,7 +398,7 @@ class BaseDetector(nn.Module, ABC):
             return self._score(inputs)
         observations = self._split_pairs(inputs)[0]
         n_obs = observations.shape[1]
-        residuals = self._action_residuals((inputs - self.input_mean) / self.input_std)
+        residuals = self.action_model.residuals((inputs - self.input_mean) / self.input_std)
         actions = th.addcmul(self.input_mean[n_obs:], self.input_std[n_obs:], residuals)
         return self._score(th.cat((observations, actions), dim=1))
 
@@ -525,63 +422,3 @@ class BaseDetector(nn.Module, ABC):
             "iqr": float(q75 - q25),
             "mean": float(scores.mean()),
         }
-
-
-class _EarlyStopping:
-    """Keep the state of the best validation loss; stop after ``patience`` epochs without improvement."""
-
-    def __init__(self, module: nn.Module, patience: int, min_relative_delta: float = 1e-4) -> None:
-        self.module = module
-        self.patience = patience
-        self.min_relative_delta = min_relative_delta
-        self.best_loss = math.inf
-        self.best_state: dict[str, th.Tensor] | None = None
-        self.bad_epochs = 0
-
-    def should_stop(self, loss: float) -> bool:
-        if self.best_state is None or loss < self.best_loss - self.min_relative_delta * abs(self.best_loss):
-            self.best_loss = loss
-            self.best_state = {key: value.clone() for key, value in self.module.state_dict().items()}
-            self.bad_epochs = 0
-            return False
-        self.bad_epochs += 1
-        return self.bad_epochs >= self.patience
-
-    def restore_best(self) -> None:
-        if self.best_state is not None:
-            self.module.load_state_dict(self.best_state)
-
-
-def _concat_pair(observations: ArrayLike, actions: ArrayLike, device: th.device) -> th.Tensor:
-    """``cat([observations, actions], 1)`` as float32 on ``device``, with a clear error on bad shapes."""
-    observations = th.as_tensor(observations, dtype=th.float32, device=device)
-    actions = th.as_tensor(actions, dtype=th.float32, device=device)
-    if observations.ndim != 2 or actions.ndim != 2 or len(observations) != len(actions):
-        raise ValueError(
-            "Expected observations of shape (n, obs_dim) and actions of shape (n, action_dim), "
-            f"got {tuple(observations.shape)} and {tuple(actions.shape)}"
-        )
-    return th.cat((observations, actions), dim=1)
-
-
-@contextmanager
-def _seeded(seed: int | None, device: th.device) -> Iterator[None]:
-    """Seed torch inside the block without changing the caller's random state; no-op without a seed."""
-    if seed is None:
-        yield
-        return
-    with th.random.fork_rng(devices=[device] if device.type == "cuda" else []):
-        th.manual_seed(seed)
-        yield
-
-
-@contextmanager
-def _progress(enabled: bool, total: int, description: str) -> Iterator[Any]:
-    if not enabled:
-        yield None
-        return
-    pbar = tqdm(total=total, desc=description)
-    try:
-        yield pbar
-    finally:
-        pbar.close()

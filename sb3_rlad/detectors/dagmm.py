@@ -6,8 +6,9 @@ from typing import Any, ClassVar
 import torch as th
 import torch.nn.functional as F
 
-from sb3_rlad.detectors.base import CHUNK_SIZE, ActionFeatures, BaseDetector, TrainingConfig
+from sb3_rlad.detectors.base import ActionFeatures, BaseDetector
 from sb3_rlad.detectors.networks import mlp
+from sb3_rlad.detectors.training import CHUNK_SIZE, TrainingConfig
 
 # Floor on mixture weights, so that log(phi) stays finite for a component no sample chose
 MIN_MIXTURE_WEIGHT = 1e-12

@@ -7,7 +7,8 @@ import torch as th
 import torch.nn.functional as F
 from torch import nn
 
-from sb3_rlad.detectors.base import CHUNK_SIZE, ActionFeatures, BaseDetector, TrainingConfig
+from sb3_rlad.detectors.base import ActionFeatures, BaseDetector
+from sb3_rlad.detectors.training import CHUNK_SIZE, TrainingConfig
 
 # Centre coordinates closer to 0 than this are pushed to +-CENTER_EPS: a zero coordinate is trivially
 # reached by zero weights.

@@ -6,7 +6,8 @@ import numpy as np
 import torch as th
 from sklearn.metrics import roc_auc_score
 
-from sb3_rlad.detectors.base import CHUNK_SIZE, ArrayLike
+from sb3_rlad.detectors.inputs import ArrayLike
+from sb3_rlad.detectors.training import CHUNK_SIZE
 
 
 class Scorer(Protocol):

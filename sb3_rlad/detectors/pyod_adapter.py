@@ -7,7 +7,8 @@ from typing import Any, ClassVar
 import numpy as np
 import torch as th
 
-from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
+from sb3_rlad.detectors.base import BaseDetector
+from sb3_rlad.detectors.training import TrainingConfig
 
 # PyOD's DeepSVDD before 3.6.3 never trains (its optimizer steps skip the network): refuse older versions
 MIN_PYOD_VERSION = (3, 6, 3)

@@ -9,8 +9,9 @@ import torch as th
 import torch.nn.functional as F
 from torch import nn
 
-from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
+from sb3_rlad.detectors.base import BaseDetector
 from sb3_rlad.detectors.networks import mlp
+from sb3_rlad.detectors.training import TrainingConfig
 
 
 def bilinear_features(actions: th.Tensor, observations: th.Tensor) -> th.Tensor:

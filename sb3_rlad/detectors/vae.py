@@ -8,8 +8,9 @@ from typing import Any, ClassVar
 import torch as th
 from torch import nn
 
-from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
+from sb3_rlad.detectors.base import BaseDetector
 from sb3_rlad.detectors.networks import mlp
+from sb3_rlad.detectors.training import TrainingConfig
 
 # Bounds of the encoder's log standard deviation (SPOT's)
 LOG_STD_BOUNDS = (-4.0, 15.0)
