@@ -2,11 +2,12 @@
 
 from sb3_rlad.detectors.action_density import ActionDensity
 from sb3_rlad.detectors.base import BaseDetector
+from sb3_rlad.detectors.checkpoint import DetectorFileError
 from sb3_rlad.detectors.dagmm import DAGMM
 from sb3_rlad.detectors.deep_svdd import DeepSVDD
 from sb3_rlad.detectors.networks import mlp
 from sb3_rlad.detectors.pyod_adapter import PyODDetector
-from sb3_rlad.detectors.registry import DetectorFileError, load_detector, make_detector, register_detector
+from sb3_rlad.detectors.registry import load_detector, make_detector, register_detector
 from sb3_rlad.detectors.rnd import RND
 from sb3_rlad.detectors.training import TrainingConfig
 from sb3_rlad.detectors.vae import VAE

@@ -15,6 +15,7 @@ from torch import nn
 
 from sb3_rlad.common.files import atomic_path
 from sb3_rlad.detectors.action_model import ACTION_MODEL_BATCH_SIZE, ACTION_MODEL_LR, ResidualActionModel
+from sb3_rlad.detectors.checkpoint import FILE_FORMAT, FORMAT_VERSION
 from sb3_rlad.detectors.inputs import (
     ArrayLike,
     DetectorData,
@@ -29,10 +30,6 @@ from sb3_rlad.detectors.training import CHUNK_SIZE, LossFunction, TrainingConfig
 # Re-exported for tests/test_detectors.py, which imports it from this module
 from sb3_rlad.detectors.training import _EarlyStopping as _EarlyStopping
 
-FILE_FORMAT = "sb3_rlad.detector"
-# Version 2 added the action dimension (the observation/action split of the inputs)
-FORMAT_VERSION = 2
-
 SelfBaseDetector = TypeVar("SelfBaseDetector", bound="BaseDetector")
 ActionFeatures = Literal["raw", "residual"]
 
@@ -45,6 +42,9 @@ class BaseDetector(nn.Module, ABC):
     reads them back, as in scikit-learn); the input dimension comes from the data given to ``fit()``.
     Inputs are standardized with the training data's per-feature mean and std, which the detector stores.
     A higher score means more anomalous.
+
+    The constructor and ``_build()`` also run on the meta device: ``load_detector()`` compares the tensor
+    shapes that a file's hyperparameters build with the file's own before it allocates any network.
 
     :param validation_fraction: Fraction of the data held out for early stopping (0 disables it)
     :param patience: Epochs without a validation improvement before training stops

@@ -1,36 +1,15 @@
 """Detector registry: make detectors by name and load saved ones."""
 
-import math
 import os
-import pickle
-import zipfile
 from typing import Any
 
 import torch as th
 from stable_baselines3.common.utils import get_device
 
-from sb3_rlad.detectors.base import FILE_FORMAT, FORMAT_VERSION, BaseDetector
+from sb3_rlad.detectors.base import BaseDetector
+from sb3_rlad.detectors.checkpoint import DetectorFileError, check_state_dict_shapes, read_checkpoint
 
 DETECTOR_REGISTRY: dict[str, type[BaseDetector]] = {}
-
-# Entries of a saved detector and their types
-CHECKPOINT_KEYS: dict[str, type | tuple[type, ...]] = {
-    "format": str,
-    "format_version": int,
-    "detector": str,
-    "class_name": str,
-    "kwargs": dict,
-    "input_dim": int,
-    "action_dim": int,
-    "input_stats": dict,
-    "calibration": dict,
-    "fit_metadata": dict,
-    "state_dict": dict,
-}
-
-
-class DetectorFileError(ValueError):
-    """A detector file that cannot be read: corrupt, tampered with, of another format version or another model."""
 
 
 def register_detector(name: str, detector_class: type[BaseDetector]) -> type[BaseDetector]:
@@ -67,53 +46,30 @@ def make_detector(name: str, **kwargs: Any) -> BaseDetector:
 def load_detector(path: str | os.PathLike, device: th.device | str = "auto", input_dim: int | None = None) -> BaseDetector:
     """
     Load a detector written by ``BaseDetector.save()``; only tensors and primitive types are unpickled
-    (``weights_only=True``).
+    (``weights_only=True``). Every entry of the file is checked, and the tensor shapes that its hyperparameters
+    build are compared with its own on the meta device, before any network is allocated.
 
     :param path: The ``.pt`` file
     :param device: Device to put the detector on ("auto": cuda if available)
     :param input_dim: If given, refuse a detector for another observation + action dimension
     :return: The fitted detector
     """
-    checkpoint = _read_checkpoint(os.fspath(path))
-    detector_class = DETECTOR_REGISTRY[checkpoint["detector"]]
+    path = os.fspath(path)
+    checkpoint = read_checkpoint(path)
+    detector_class = _registered_class(path, checkpoint)
+    check_state_dict_shapes(path, checkpoint["state_dict"], _built_shapes(path, detector_class, checkpoint))
+    detector = detector_class(**checkpoint["kwargs"])
     try:
-        detector = detector_class(**checkpoint["kwargs"])
         detector.load_checkpoint(checkpoint, get_device(device))
-    except (TypeError, ValueError, RuntimeError, KeyError) as error:
-        raise DetectorFileError(
-            f"{path}: the saved {checkpoint['class_name']} does not match its hyperparameters: {error}"
-        ) from error
+    except (ValueError, RuntimeError) as error:
+        raise DetectorFileError(f"{path}: the saved {checkpoint['class_name']} cannot be restored: {error}") from error
     if input_dim is not None:
         detector.check_input_dim(input_dim, source=f"the model that loads {path}")
     return detector
 
 
-def _read_checkpoint(path: str) -> dict[str, Any]:
-    """Read and validate the dictionary of a detector file, with a clear error for any problem."""
-    try:
-        checkpoint = th.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise
-    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as error:
-        raise DetectorFileError(
-            f"{path} is not a readable sb3-rlad detector file (tensors and primitives only): {error}"
-        ) from error
-    if not isinstance(checkpoint, dict) or checkpoint.get("format") != FILE_FORMAT:
-        raise DetectorFileError(f"{path} is not an sb3-rlad detector file (no format tag {FILE_FORMAT!r})")
-    if checkpoint.get("format_version") != FORMAT_VERSION:
-        raise DetectorFileError(
-            f"{path} has detector file format version {checkpoint.get('format_version')!r}; "
-            f"this sb3-rlad reads version {FORMAT_VERSION}"
-        )
-    for key, expected_type in CHECKPOINT_KEYS.items():
-        if not isinstance(checkpoint.get(key), expected_type):
-            raise DetectorFileError(f"{path}: entry {key!r} is missing or not of type {expected_type}")
-    _check_contents(path, checkpoint)
-    return checkpoint
-
-
-def _check_contents(path: str, checkpoint: dict[str, Any]) -> None:
-    """Check the registered class, the input statistics and the calibration statistics of a checkpoint."""
+def _registered_class(path: str, checkpoint: dict[str, Any]) -> type[BaseDetector]:
+    """The registered class of a checkpoint's detector."""
     name = checkpoint["detector"]
     if name not in DETECTOR_REGISTRY:
         raise DetectorFileError(
@@ -123,23 +79,20 @@ def _check_contents(path: str, checkpoint: dict[str, Any]) -> None:
         raise DetectorFileError(
             f"{path} holds a {checkpoint['class_name']}, but {name!r} is registered for {DETECTOR_REGISTRY[name].__name__}"
         )
-    input_dim = checkpoint["input_dim"]
-    if not 0 < checkpoint["action_dim"] < input_dim:
+    return DETECTOR_REGISTRY[name]
+
+
+def _built_shapes(path: str, detector_class: type[BaseDetector], checkpoint: dict[str, Any]) -> dict[str, th.Size]:
+    """Shapes of the tensors that a checkpoint's hyperparameters build, on the meta device (nothing is allocated)."""
+    try:
+        with th.device("meta"):
+            detector = detector_class(**checkpoint["kwargs"])
+            detector._build_networks(checkpoint["input_dim"], checkpoint["action_dim"])
+    except (TypeError, ValueError, RuntimeError, KeyError) as error:
         raise DetectorFileError(
-            f"{path}: action dimension {checkpoint['action_dim']} does not fit input dimension {input_dim}"
-        )
-    for key in ("mean", "std"):
-        stat = checkpoint["input_stats"].get(key)
-        if not isinstance(stat, th.Tensor) or stat.shape != (input_dim,) or not bool(th.isfinite(stat).all()):
-            raise DetectorFileError(f"{path}: input {key} must be a finite tensor of shape ({input_dim},)")
-    calibration = checkpoint["calibration"]
-    if not all(isinstance(calibration.get(key), float) for key in ("median", "spread")):
-        raise DetectorFileError(f"{path}: the calibration statistics lack a float median and spread")
-    if not (math.isfinite(calibration["median"]) and math.isfinite(calibration["spread"]) and calibration["spread"] > 0):
-        raise DetectorFileError(
-            f"{path}: the training scores' median {calibration['median']} and spread {calibration['spread']} must be "
-            "finite and the spread positive (fit() never writes others)"
-        )
+            f"{path}: the saved {checkpoint['class_name']} does not match its hyperparameters: {error}"
+        ) from error
+    return {key: value.shape for key, value in detector.state_dict().items()}
 
 
 def _qualified_name(cls: type) -> str:

@@ -1,0 +1,240 @@
+"""Detector files from strangers: each bad file is refused with a one-line DetectorFileError naming the file and the entry."""
+
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch as th
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad.detectors import BaseDetector, DeepSVDD, DetectorFileError, PyODDetector, load_detector, make_detector
+from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
+
+from helpers import bandit_dataset
+
+# The smallest network of each registered detector that saves
+TINY: dict[str, dict[str, Any]] = {
+    "deep_svdd": {"hidden_sizes": (8,), "rep_dim": 4},
+    "dagmm": {"hidden_sizes": (8,), "estimation_hidden_sizes": (4,), "n_components": 2},
+    "action_density": {"hidden_sizes": (8,), "n_components": 2},
+    "vae": {"hidden_sizes": (8,), "n_samples": 2},
+    "rnd": {"hidden_sizes": (8,), "embedding_dim": 4},
+}
+FIT: dict[str, Any] = {"epochs": 2, "batch_size": 64, "seed": 0, "device": "cpu"}
+# Far more memory than any test machine has: building it for real would fail or swap
+HUGE = 2**40
+Checkpoint = dict[str, Any]
+
+
+@pytest.fixture(scope="module")
+def dataset() -> OfflineReplayBuffer:
+    return bandit_dataset(noise=0.3, n=300)
+
+
+@pytest.fixture(scope="module")
+def fitted(dataset: OfflineReplayBuffer) -> dict[str, BaseDetector]:
+    return {name: make_detector(name, **kwargs).fit(dataset, **FIT) for name, kwargs in TINY.items()}
+
+
+@pytest.fixture
+def svdd(fitted: dict[str, BaseDetector]) -> BaseDetector:
+    return fitted["deep_svdd"]
+
+
+def tampered(detector: BaseDetector, path: Path, change: Callable[[Checkpoint], None]) -> Path:
+    """Save ``detector`` to ``path``, then apply ``change`` to the file's dictionary."""
+    detector.save(path)
+    checkpoint = th.load(path, weights_only=True)
+    change(checkpoint)
+    th.save(checkpoint, path)
+    return path
+
+
+def with_value(entry: str, key: str, value: Any, index: int = 0) -> Callable[[Checkpoint], None]:
+    """A change that writes ``value`` at ``checkpoint[entry][key]``, or at its element ``index`` for a tensor."""
+
+    def change(checkpoint: Checkpoint) -> None:
+        if isinstance(checkpoint[entry][key], th.Tensor):
+            checkpoint[entry][key].view(-1)[index] = value
+        else:
+            checkpoint[entry][key] = value
+
+    return change
+
+
+def refusal(path: Path) -> str:
+    """The message of the DetectorFileError that loading ``path`` raises, checked to be one line naming the file."""
+    with pytest.raises(DetectorFileError) as error:
+        load_detector(path, device="cpu")
+    message = str(error.value)
+    assert str(path) in message and "\n" not in message, message
+    return message
+
+
+def test_every_saveable_detector_has_a_tiny_configuration() -> None:
+    saveable = {name for name, cls in DETECTOR_REGISTRY.items() if not issubclass(cls, PyODDetector)}
+    assert saveable == set(TINY)
+
+
+@pytest.mark.parametrize("name", sorted(TINY))
+def test_a_good_file_round_trips_exactly(fitted: dict[str, BaseDetector], name: str, tmp_path: Path) -> None:
+    detector = fitted[name]
+    path = tmp_path / f"{name}.pt"
+    detector.save(path)
+    loaded = load_detector(path, device="cpu")
+    assert type(loaded) is type(detector) and loaded.get_params() == detector.get_params()
+    assert loaded.calibration_stats == detector.calibration_stats
+    assert (loaded.input_dim, loaded.action_dim) == (3, 1)
+    probe = bandit_dataset(noise=1.0, n=64, seed=5)
+    assert th.equal(loaded.score(probe.observations, probe.actions), detector.score(probe.observations, probe.actions))
+
+
+# 1. NaN or inf in a stored tensor or statistic
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (with_value("state_dict", "encoder.0.weight", float("nan"), index=5), "state_dict tensor 'encoder.0.weight'"),
+        (with_value("state_dict", "center", float("inf")), "state_dict tensor 'center'"),
+        (with_value("calibration", "std", float("nan")), "calibration statistic 'std'"),
+        (with_value("calibration", "iqr", float("-inf")), "calibration statistic 'iqr'"),
+        (with_value("input_stats", "mean", float("inf"), index=1), "input mean"),
+    ],
+)
+def test_non_finite_values_are_refused(
+    svdd: BaseDetector, tmp_path: Path, change: Callable[[Checkpoint], None], field: str
+) -> None:
+    assert field in refusal(tampered(svdd, tmp_path / "nan.pt", change))
+
+
+@settings(
+    max_examples=25,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(data=st.data(), bad=st.sampled_from([float("nan"), float("inf"), float("-inf")]))
+def test_a_non_finite_value_anywhere_in_any_detector_is_found(
+    fitted: dict[str, BaseDetector], tmp_path: Path, data: st.DataObject, bad: float
+) -> None:
+    detector = fitted[data.draw(st.sampled_from(sorted(TINY)), label="detector")]
+    tensors = {key: value for key, value in detector.state_dict().items() if value.is_floating_point() and value.numel()}
+    key = data.draw(st.sampled_from(sorted(tensors)), label="tensor")
+    index = data.draw(st.integers(0, tensors[key].numel() - 1), label="index")
+    path = tampered(detector, tmp_path / "bad.pt", with_value("state_dict", key, bad, index))
+    assert f"state_dict tensor {key!r} holds NaN or infinite values" in refusal(path)
+
+
+# 2. A zero or negative input std
+
+
+@pytest.mark.parametrize("std", [0.0, -1.5])
+def test_an_input_std_that_is_not_positive_is_refused(svdd: BaseDetector, tmp_path: Path, std: float) -> None:
+    path = tampered(svdd, tmp_path / "std.pt", with_value("input_stats", "std", std, index=1))
+    assert f"input std must be positive, but feature 1 has std {std!r}" in refusal(path)
+
+
+# 3. Hyperparameters that would build networks of other sizes than the stored tensors, or that are no literals
+
+
+@pytest.mark.parametrize(
+    ("name", "kwarg", "value", "tensor"),
+    [
+        ("deep_svdd", "hidden_sizes", (HUGE,), "encoder.0.weight"),
+        ("deep_svdd", "rep_dim", HUGE, "center"),
+        ("dagmm", "n_components", HUGE, "mixture_weights"),
+        ("action_density", "n_components", HUGE, "network.2.weight"),
+        ("vae", "latent_dim", HUGE, "encoder.2.weight"),
+        ("rnd", "embedding_dim", HUGE, "predictor.network.2.weight"),
+    ],
+)
+def test_hyperparameters_that_build_other_shapes_are_refused_before_any_allocation(
+    fitted: dict[str, BaseDetector], tmp_path: Path, name: str, kwarg: str, value: Any, tensor: str
+) -> None:
+    message = refusal(tampered(fitted[name], tmp_path / "sizes.pt", with_value("kwargs", kwarg, value)))
+    assert f"state_dict tensor {tensor!r} of shape" in message and "does not match the shape" in message
+
+
+def test_a_deeper_network_than_the_stored_tensors_is_refused(svdd: BaseDetector, tmp_path: Path) -> None:
+    path = tampered(svdd, tmp_path / "deeper.pt", with_value("kwargs", "hidden_sizes", (8,) * 1000))
+    assert "the state_dict lacks tensor 'decoder." in refusal(path)
+
+
+def test_broadcast_tensors_that_declare_huge_shapes_are_refused(svdd: BaseDetector, tmp_path: Path) -> None:
+    """A tensor of stride 0 declares any shape in a few bytes: with hyperparameters to match, the shapes agree."""
+    with th.device("meta"):
+        huge = DeepSVDD(**{**TINY["deep_svdd"], "hidden_sizes": (HUGE,)})
+        huge._build_networks(3, 1)
+
+    def broadcast(checkpoint: Checkpoint) -> None:
+        checkpoint["kwargs"]["hidden_sizes"] = (HUGE,)
+        for key, value in huge.state_dict().items():
+            if value.shape != checkpoint["state_dict"][key].shape:
+                checkpoint["state_dict"][key] = th.zeros((), dtype=value.dtype).expand(value.shape)
+
+    path = tampered(svdd, tmp_path / "broadcast.pt", broadcast)
+    assert path.stat().st_size < 100_000
+    assert f"state_dict tensor 'encoder.0.weight' of shape ({HUGE}, 3) is not a dense CPU tensor" in refusal(path)
+
+
+@pytest.mark.parametrize("value", [th.tensor([8]), (th.tensor(8),), {"width": 8}])
+def test_hyperparameters_must_be_literals(svdd: BaseDetector, tmp_path: Path, value: Any) -> None:
+    path = tampered(svdd, tmp_path / "literal.pt", with_value("kwargs", "hidden_sizes", value))
+    assert "hyperparameter 'hidden_sizes' holds a" in refusal(path)
+
+
+# 4. Files that are no torch files at all
+
+
+def write_text(path: Path) -> None:
+    path.write_text("hopper-medium detector, fitted on Tuesday\n")
+
+
+def write_truncated(path: Path) -> None:
+    th.save({"state_dict": {"weight": th.ones(1000)}}, path)
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def write_model_zip(path: Path) -> None:
+    """An SB3 model zip given where its detector file was expected."""
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("data", '{"policy_class": "MlpPolicy"}')
+
+
+NOT_TORCH = "not a readable sb3-rlad detector file (a torch.save() file of tensors and primitive types only)"
+
+
+@pytest.mark.parametrize(
+    ("write", "reason"),
+    [
+        (write_text, NOT_TORCH),
+        (lambda path: path.write_bytes(b""), NOT_TORCH),
+        (write_truncated, NOT_TORCH),
+        (write_model_zip, NOT_TORCH),
+        (lambda path: path.mkdir(), "not a readable sb3-rlad detector file: Is a directory"),
+    ],
+)
+def test_files_that_are_no_torch_files_are_refused(tmp_path: Path, write: Callable[[Path], None], reason: str) -> None:
+    path = tmp_path / "detector.pt"
+    write(path)
+    assert reason in refusal(path)
+
+
+@settings(
+    max_examples=40,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(content=st.binary(max_size=2_000))
+def test_any_bytes_give_a_detector_file_error(tmp_path: Path, content: bytes) -> None:
+    path = tmp_path / "bytes.pt"
+    path.write_bytes(content)
+    refusal(path)
