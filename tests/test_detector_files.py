@@ -5,6 +5,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import torch as th
 from hypothesis import HealthCheck, given, settings
@@ -13,8 +14,9 @@ from hypothesis import strategies as st
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.detectors import BaseDetector, DeepSVDD, DetectorFileError, PyODDetector, load_detector, make_detector
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
+from sb3_rlad.rlad_sac import RLADSAC
 
-from helpers import bandit_dataset
+from helpers import bandit_dataset, make
 
 # The smallest network of each registered detector that saves
 TINY: dict[str, dict[str, Any]] = {
@@ -88,9 +90,20 @@ def test_a_good_file_round_trips_exactly(fitted: dict[str, BaseDetector], name: 
     loaded = load_detector(path, device="cpu")
     assert type(loaded) is type(detector) and loaded.get_params() == detector.get_params()
     assert loaded.calibration_stats == detector.calibration_stats
-    assert (loaded.input_dim, loaded.action_dim) == (3, 1)
+    assert (loaded.input_dim, loaded.action_dim, loaded.dataset_name) == (3, 1, "arrays")
     probe = bandit_dataset(noise=1.0, n=64, seed=5)
     assert th.equal(loaded.score(probe.observations, probe.actions), detector.score(probe.observations, probe.actions))
+
+
+def test_a_file_of_format_version_2_still_loads(svdd: BaseDetector, tmp_path: Path) -> None:
+    def as_version_2(checkpoint: Checkpoint) -> None:
+        checkpoint["format_version"] = 2
+        del checkpoint["dataset_name"]
+
+    loaded = load_detector(tampered(svdd, tmp_path / "v2.pt", as_version_2), device="cpu")
+    assert loaded.dataset_name is None
+    observations, actions = np.zeros((4, 2), np.float32), np.zeros((4, 1), np.float32)
+    assert th.equal(loaded.score(observations, actions), svdd.score(observations, actions))
 
 
 # 1. NaN or inf in a stored tensor or statistic
@@ -238,3 +251,34 @@ def test_any_bytes_give_a_detector_file_error(tmp_path: Path, content: bytes) ->
     path = tmp_path / "bytes.pt"
     path.write_bytes(content)
     refusal(path)
+
+
+# 5. The dataset a detector was fitted on
+
+
+def test_the_observation_action_split_must_match_the_models_spaces(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    # Observation + action dimension 3, as the bandit's 2 + 1, but split 1 + 2
+    detector = DeepSVDD(**TINY["deep_svdd"]).fit((rng.normal(size=(300, 1)), rng.normal(size=(300, 2))), **FIT)
+    detector.save(tmp_path / "split.pt")
+    for given_detector in (detector, tmp_path / "split.pt"):
+        with pytest.raises(ValueError, match=r"observations of shape \(1,\) and actions of shape \(2,\), not the shapes "
+                                             r"\(2,\) and \(1,\) of the model's spaces"):  # fmt: skip
+            make(RLADSAC, bandit_dataset(noise=0.3, n=100), detector=given_detector)
+
+
+def test_a_detector_fitted_on_another_dataset_gives_a_warning(tmp_path: Path) -> None:
+    other = bandit_dataset(noise=0.3, n=300, seed=1)
+    other.dataset_name = "bandit/other-behaviour-v0"
+    make_detector("deep_svdd", **TINY["deep_svdd"]).fit(other, **FIT).save(tmp_path / "other.pt")
+    assert th.load(tmp_path / "other.pt", weights_only=True)["dataset_name"] == "bandit/other-behaviour-v0"
+    with pytest.warns(UserWarning, match="fitted on the dataset bandit/other-behaviour-v0, the model's is arrays"):
+        model = make(RLADSAC, bandit_dataset(noise=0.3, n=100), detector=tmp_path / "other.pt")
+    assert model.detector is not None and model.detector.dataset_name == "bandit/other-behaviour-v0"
+
+
+def test_a_detector_fitted_on_the_models_dataset_gives_no_warning(
+    svdd: BaseDetector, recwarn: pytest.WarningsRecorder
+) -> None:
+    make(RLADSAC, bandit_dataset(noise=0.3, n=100), detector=svdd)
+    assert not [warning for warning in recwarn if "fitted on the dataset" in str(warning.message)]

@@ -99,6 +99,8 @@ def _fit(args: argparse.Namespace) -> None:
         device=args.device,
         progress_bar=args.progress_bar,
     )
+    # Fitted on the dataset's first rows, not on the buffer itself
+    detector.dataset_name = buffer.dataset_name
     detector.fit_metadata.update(dataset=args.dataset, holdout_start=n_fit)
     detector.save(args.output)
     print(

@@ -41,6 +41,7 @@ class BaseDetector(nn.Module, ABC):
     Constructors take hyperparameters only, stored as attributes of the same names (``get_params()``
     reads them back, as in scikit-learn); the input dimension comes from the data given to ``fit()``.
     Inputs are standardized with the training data's per-feature mean and std, which the detector stores.
+    Fitted on an ``OfflineReplayBuffer``, it also keeps the dataset's name (``dataset_name``, None otherwise).
     A higher score means more anomalous.
 
     The constructor and ``_build()`` also run on the meta device: ``load_detector()`` compares the tensor
@@ -95,6 +96,7 @@ class BaseDetector(nn.Module, ABC):
         self.action_model: ResidualActionModel | None = None
         self.input_dim: int | None = None
         self.action_dim: int | None = None
+        self.dataset_name: str | None = None
         self.register_buffer("input_mean", th.zeros(0), persistent=False)
         self.register_buffer("input_std", th.ones(0), persistent=False)
         self.calibration_stats: dict[str, float] = {}
@@ -176,6 +178,7 @@ class BaseDetector(nn.Module, ABC):
         lr = lr or self.default_lr
         start = time.perf_counter()
         self.calibration_stats = {}
+        self.dataset_name = pairs.dataset_name
         config = TrainingConfig(epochs, batch_size, lr, progress_bar)
         with seeded(seed, device):
             self._set_standardization(inputs)
@@ -247,6 +250,7 @@ class BaseDetector(nn.Module, ABC):
             "kwargs": self.get_params(),
             "input_dim": self.input_dim,
             "action_dim": self.action_dim,
+            "dataset_name": self.dataset_name,
             "input_stats": {"mean": self.input_mean.cpu(), "std": self.input_std.cpu()},
             "calibration": dict(self.calibration_stats),
             "fit_metadata": dict(self.fit_metadata),
@@ -263,6 +267,7 @@ class BaseDetector(nn.Module, ABC):
         :param device: Device to put the detector on
         """
         self._build_networks(checkpoint["input_dim"], checkpoint["action_dim"])
+        self.dataset_name = checkpoint["dataset_name"]
         self.input_mean = checkpoint["input_stats"]["mean"].float()
         self.input_std = checkpoint["input_stats"]["std"].float()
         self.load_state_dict(checkpoint["state_dict"])
@@ -283,6 +288,22 @@ class BaseDetector(nn.Module, ABC):
             raise ValueError(
                 f"The detector takes (observation, action) vectors of dimension {self.input_dim}, "
                 f"but {source} has observation + action dimension {input_dim}"
+            )
+
+    def check_spaces(self, obs_dim: int, action_dim: int, source: str = "the model's spaces") -> None:
+        """
+        Refuse a detector fitted on observations or actions of other dimensions, even when their sum is the same.
+
+        :param obs_dim: Expected observation dimension
+        :param action_dim: Expected action dimension
+        :param source: What the expected dimensions come from, for the error message
+        """
+        self.check_input_dim(obs_dim + action_dim, f"{source} (obs {obs_dim} + actions {action_dim})")
+        assert self.input_dim is not None and self.action_dim is not None
+        if action_dim != self.action_dim:
+            raise ValueError(
+                f"The detector takes observations of shape ({self.input_dim - self.action_dim},) and actions of shape "
+                f"({self.action_dim},), not the shapes ({obs_dim},) and ({action_dim},) of {source}"
             )
 
     # ----- training helpers for subclasses -----

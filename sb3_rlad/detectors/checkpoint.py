@@ -9,8 +9,10 @@ from typing import Any
 import torch as th
 
 FILE_FORMAT = "sb3_rlad.detector"
-# Version 2 added the action dimension (the observation/action split of the inputs)
-FORMAT_VERSION = 2
+# Version 2 added the action dimension (the observation/action split of the inputs), version 3 the name of the
+# dataset the detector was fitted on
+FORMAT_VERSION = 3
+READABLE_FORMAT_VERSIONS = (2, 3)
 
 # Entries of a saved detector and their types
 CHECKPOINT_KEYS: dict[str, type | tuple[type, ...]] = {
@@ -21,6 +23,7 @@ CHECKPOINT_KEYS: dict[str, type | tuple[type, ...]] = {
     "kwargs": dict,
     "input_dim": int,
     "action_dim": int,
+    "dataset_name": (str, type(None)),
     "input_stats": dict,
     "calibration": dict,
     "fit_metadata": dict,
@@ -36,7 +39,8 @@ class DetectorFileError(ValueError):
 
 def read_checkpoint(path: str) -> dict[str, Any]:
     """
-    Read a detector file and check each of its entries.
+    Read a detector file and check each of its entries; a file of an earlier format version comes back in the
+    current layout.
 
     :param path: The ``.pt`` file
     :return: The checkpoint dictionary that ``BaseDetector.load_checkpoint()`` takes
@@ -46,11 +50,14 @@ def read_checkpoint(path: str) -> dict[str, Any]:
     checkpoint = _load(path)
     if not isinstance(checkpoint, dict) or checkpoint.get("format") != FILE_FORMAT:
         raise DetectorFileError(f"{path} is not an sb3-rlad detector file (no format tag {FILE_FORMAT!r})")
-    if checkpoint.get("format_version") != FORMAT_VERSION:
+    version = checkpoint.get("format_version")
+    if version not in READABLE_FORMAT_VERSIONS:
         raise DetectorFileError(
-            f"{path} has detector file format version {checkpoint.get('format_version')!r}; "
-            f"this sb3-rlad reads version {FORMAT_VERSION}"
+            f"{path} has detector file format version {version!r}; "
+            f"this sb3-rlad reads versions {', '.join(map(str, READABLE_FORMAT_VERSIONS))}"
         )
+    if version == 2:
+        checkpoint = {**checkpoint, "dataset_name": None}
     for key, expected_type in CHECKPOINT_KEYS.items():
         if not isinstance(checkpoint.get(key), expected_type):
             raise DetectorFileError(f"{path}: entry {key!r} is missing or not of type {expected_type}")

@@ -22,6 +22,7 @@ class TrainingData(NamedTuple):
 
     inputs: th.Tensor  # (n, obs_dim + action_dim), float32
     action_dim: int
+    dataset_name: str | None  # the OfflineReplayBuffer's, None for arrays
 
 
 def training_data(data: DetectorData, device: th.device) -> TrainingData:
@@ -33,15 +34,16 @@ def training_data(data: DetectorData, device: th.device) -> TrainingData:
     if isinstance(data, tuple | list):
         if len(data) != 2:
             raise ValueError(f"Expected an (observations, actions) pair, got a sequence of length {len(data)}")
-        observations, actions = data
+        (observations, actions), dataset_name = data, None
     else:
         observations, actions = data.observations[: data.size()], data.actions[: data.size()]
+        dataset_name = data.dataset_name
     inputs = concat_pair(observations, actions, device)
     if len(inputs) < 2:
         raise ValueError(f"Need at least 2 (observation, action) pairs to fit a detector, got {len(inputs)}")
     if not bool(th.isfinite(inputs).all()):
         raise ValueError("The training data contains NaN or infinite values")
-    return TrainingData(inputs, int(th.as_tensor(actions).shape[1]))
+    return TrainingData(inputs, int(th.as_tensor(actions).shape[1]), dataset_name)
 
 
 def concat_pair(observations: ArrayLike, actions: ArrayLike, device: th.device) -> th.Tensor:

@@ -2,6 +2,7 @@
 
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
@@ -139,7 +140,8 @@ class RLADMixin(OfflineAlgorithm):
 
     def set_detector(self, detector: BaseDetector | str | os.PathLike) -> None:
         """
-        Use a fitted detector (or the ``.pt`` file of one) for the weights.
+        Use a fitted detector (or the ``.pt`` file of one) for the weights. It must take the model's observation
+        and action dimensions; one fitted on a dataset of another name than the model's gives a warning.
 
         :param detector: The detector or its file
         """
@@ -149,7 +151,8 @@ class RLADMixin(OfflineAlgorithm):
         detector = detector.to(self.device).requires_grad_(False)
         obs_dim = int(self.observation_space.shape[0])  # type: ignore[index]
         action_dim = int(self.action_space.shape[0])  # type: ignore[index]
-        detector.check_input_dim(obs_dim + action_dim, f"the model's spaces (obs {obs_dim} + actions {action_dim})")
+        detector.check_spaces(obs_dim, action_dim, "the model's spaces")
+        self._warn_if_fitted_on_another_dataset(detector)
         self.detector = detector
         self._weighting = score_weighting(
             detector,
@@ -160,6 +163,16 @@ class RLADMixin(OfflineAlgorithm):
         # fit() and load_detector() guarantee a finite median and a positive spread
         self._score_median = detector.calibration_stats["median"]
         self._score_scale = 1.0 / detector.calibration_stats["spread"]
+
+    def _warn_if_fitted_on_another_dataset(self, detector: BaseDetector) -> None:
+        """A detector may serve several datasets of one env, so another dataset name only gives a warning."""
+        model_dataset = getattr(self, "dataset_name", None)
+        if detector.dataset_name is not None and model_dataset is not None and detector.dataset_name != model_dataset:
+            warnings.warn(
+                f"The detector was fitted on the dataset {detector.dataset_name}, the model's is {model_dataset}: "
+                "its scores are anomaly scores relative to the former",
+                UserWarning,
+            )
 
     def fit_detector(self) -> BaseDetector:
         """
