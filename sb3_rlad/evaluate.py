@@ -92,6 +92,10 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="Seed of the evaluation env")
     parser.add_argument("--device", default="auto", help="PyTorch device")
     parser.add_argument("--num-threads", type=int, default=-1, help="Number of threads for PyTorch (-1 to use default)")
+    parser.add_argument(
+        "--trust-files", action="store_true",
+        help="Unpickle the model zip and build the env from the dataset's stored spec as is (only for files you trust)",
+    )  # fmt: skip
     return parser
 
 
@@ -120,10 +124,12 @@ def evaluate_run(args: argparse.Namespace) -> tuple[float, float]:
     folder = run_folder(Path(args.folder), args.algo, args.env, args.exp_id)
     path = model_path(folder, args.env, args.load_best, args.load_checkpoint)
     config = run_config(folder)
-    buffer = OfflineReplayBuffer.from_minari(dataset_ids(config), args.device, **config["dataset_kwargs"])
+    buffer = OfflineReplayBuffer.from_minari(
+        dataset_ids(config), args.device, trust_env_spec=args.trust_files, **config["dataset_kwargs"]
+    )
     env = Monitor(buffer.make_env())
     env.reset(seed=args.seed)
-    model = ALGOS[args.algo].load(path, env=env, device=args.device, verbose=0)
+    model = ALGOS[args.algo].load(path, env=env, device=args.device, verbose=0, trusted=args.trust_files)
     returns, _ = evaluate_policy(model, env, n_eval_episodes=args.n_episodes, deterministic=not args.stochastic,
                                  return_episode_rewards=True)  # fmt: skip
     scores = np.asarray(buffer.normalized_score(np.asarray(returns)))

@@ -5,6 +5,9 @@ Train an offline agent, RL Zoo style: ``python -m sb3_rlad.train --algo rlad_sac
 ``<log-folder>/<algo>/<dataset-slug>_<run-id>/``. An interrupted run with the same hyperparameters and
 seed resumes from its last checkpoint that loads (``--save-freq``) when the same command is run again; a run
 continued (resumed, or ``-i``) keeps the ``--eval-freq`` and ``--eval-episodes`` of the evaluations it continues.
+``--finetune-steps N`` continues the trained agent online for N environment steps in the same run folder
+(``finetune()`` with the entry's ``finetune_kwargs``); the evaluations go on, ``evaluations.npz`` marking the
+online ones (``online_timesteps``).
 """
 
 import argparse
@@ -54,6 +57,15 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("-P", "--progress", action="store_true", help="Display a progress bar using tqdm and rich")
     parser.add_argument("--detector", help="RLAD detector: a registered name or the path of a fitted .pt detector")
     parser.add_argument("--detector-epochs", type=int, help="Epochs of the detector's training (RLAD)")
+    parser.add_argument(
+        "--finetune-steps", type=int, default=0,
+        help="Environment steps of online fine-tuning after the offline phase (with -i and no -n: fine-tune only)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--trust-files", action="store_true",
+        help="Unpickle model zips and build envs from a dataset's stored spec as is: this runs any code they hold, "
+        "only for files you trust (default: both are loaded without running code from the file)",
+    )  # fmt: skip
     return parser
 
 

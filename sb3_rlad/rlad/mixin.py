@@ -132,6 +132,9 @@ class RLADMixin(OfflineAlgorithm):
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        # Multiplies both penalties: 1 offline, decayed by finetune(penalty_decay_steps=...)
+        self.penalty_scale = th.ones((), device=self.device)
+        self.penalty_decay_steps = getattr(self, "penalty_decay_steps", 0)
         if self._pending_detector is not None:
             self.set_detector(self._pending_detector)
             self._pending_detector = None
@@ -236,7 +239,8 @@ class RLADMixin(OfflineAlgorithm):
             statistics.update(weight_statistics(weights))
             weights = weights.unsqueeze(1)
         if self.target_penalty > 0:
-            penalty = self.target_penalty * self.standardized_scores(scores).clamp(0.0, self.target_penalty_clip)
+            strength = self.target_penalty * self.penalty_scale
+            penalty = strength * self.standardized_scores(scores).clamp(0.0, self.target_penalty_clip)
             statistics["penalty_target"] = penalty.mean()
             penalty = penalty.unsqueeze(1)
         self._layer_statistics = {f"rlad/{name}": value for name, value in statistics.items()}
@@ -296,7 +300,48 @@ class RLADMixin(OfflineAlgorithm):
             "rlad/penalty_actor_z": penalty.detach(),
             "rlad/actor_q_scale": q_scale,
         }
-        return loss / q_scale + self.actor_penalty * penalty
+        return loss / q_scale + self.actor_penalty * self.penalty_scale * penalty
+
+    # Fine-tuning
+
+    def finetune(
+        self: SelfRLADMixin,
+        total_timesteps: int,
+        env: Any = None,
+        callback: Any = None,
+        *,
+        penalty_decay_steps: int | None = None,
+        **kwargs: Any,
+    ) -> SelfRLADMixin:
+        """
+        :meth:`OfflineAlgorithm.finetune`, with the RLAD terms online: the detector stays the one fitted on the
+        dataset, the loss weights are kept, and the penalties keep their strength unless ``penalty_decay_steps``
+        scales both of them linearly to 0 over that many environment steps (SPOT's schedule for its actor penalty).
+
+        :param total_timesteps: Environment steps to take
+        :param env: Environment to collect in; default: the model's
+        :param callback: Callback(s) called at every environment step
+        :param penalty_decay_steps: Environment steps over which the penalties decay to 0 (0: they stay); default:
+            the value of the previous call (0 at first), so that a resumed fine-tuning keeps its schedule
+        :param kwargs: :meth:`OfflineAlgorithm.finetune`'s other arguments
+        :return: The fine-tuned model
+        """
+        if penalty_decay_steps is not None:
+            if not (isinstance(penalty_decay_steps, int) and penalty_decay_steps >= 0):
+                raise ValueError(f"penalty_decay_steps must be a whole number >= 0, got {penalty_decay_steps!r}")
+            self.penalty_decay_steps = penalty_decay_steps
+        self._update_penalty_scale()
+        return super().finetune(total_timesteps, env, callback, **kwargs)
+
+    def _on_step(self) -> None:
+        super()._on_step()
+        if self.penalty_decay_steps:
+            self._update_penalty_scale()
+
+    def _update_penalty_scale(self) -> None:
+        """The penalties' share of their strength at the current environment step of fine-tuning."""
+        progress = self.online_timesteps / self.penalty_decay_steps if self.penalty_decay_steps else 0.0
+        self.penalty_scale.fill_(max(0.0, 1.0 - progress))
 
     def sample_weights(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """
@@ -318,6 +363,7 @@ class RLADMixin(OfflineAlgorithm):
             "_weighting",
             "_score_median",
             "_score_scale",
+            "penalty_scale",
         ]
         return excluded + (["weight_fn"] if callable(self.weight_fn) else [])
 

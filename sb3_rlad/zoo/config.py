@@ -2,8 +2,10 @@
 Hyperparameter files (``zoo_configs/<algo>.yml``) and their ``-params key:value`` overrides.
 
 An entry holds the algorithm's constructor arguments plus ``n_timesteps`` (gradient steps), ``dataset``
-(Minari id(s) to load when they differ from the entry's key) and ``dataset_kwargs`` (the transforms of
-``OfflineReplayBuffer.from_minari``). String values such as rl-zoo's ``"dict(net_arch=[256, 256])"`` are
+(Minari id(s) to load when they differ from the entry's key), ``dataset_kwargs`` (the transforms of
+``OfflineReplayBuffer.from_minari``), ``finetune_steps`` (environment steps of online fine-tuning after the
+offline phase, 0 by default) and ``finetune_kwargs`` (the arguments of ``finetune()``; part of a run's
+hyperparameters only when it fine-tunes). String values such as rl-zoo's ``"dict(net_arch=[256, 256])"`` are
 parsed from Python literal syntax without ``eval``: literals, ``dict(key=literal, ...)`` and dotted
 names (``nn.ReLU``, kept as strings until the model is built) only.
 """
@@ -28,7 +30,9 @@ from sb3_rlad.zoo.algos import ALGOS
 _SOURCE_CONFIGS = Path(__file__).resolve().parents[2] / "zoo_configs"
 ZOO_CONFIGS = _SOURCE_CONFIGS if _SOURCE_CONFIGS.is_dir() else Path(sys.prefix) / "share" / "sb3-rlad" / "zoo_configs"
 # Keys of an entry that are not constructor arguments
-RUN_KEYS = ("n_timesteps", "dataset", "dataset_kwargs")
+RUN_KEYS = ("n_timesteps", "dataset", "dataset_kwargs", "finetune_steps", "finetune_kwargs")
+# Arguments of finetune() that a run's loop sets itself
+FINETUNE_CLI_KEYS = ("total_timesteps", "env", "callback", "log_interval", "tb_log_name", "progress_bar")
 # Constructor arguments the command line sets (seed is part of the saved config)
 CLI_KEYS = ("env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model")
 DATASET_KWARGS = ("normalize_observations", "obs_epsilon", "reward_scale", "reward_bias")
@@ -153,8 +157,38 @@ def resolve_hyperparams(
         )
     entry.setdefault("dataset", env_key)
     entry.setdefault("dataset_kwargs", {})
+    _resolve_finetuning(algo, entry)
     resolved = {**defaults, **entry}
     return dict(sorted(resolved.items()))
+
+
+def _resolve_finetuning(algo: str, entry: dict[str, Any]) -> None:
+    """Check the fine-tuning keys of ``entry`` in place; without fine-tuning they are dropped (not part of the run)."""
+    steps = entry.get("finetune_steps", 0)
+    if not (isinstance(steps, int) and steps >= 0):
+        raise ConfigError(f"'finetune_steps' of {algo} must be a whole number of environment steps >= 0, got {steps!r}")
+    if steps == 0:
+        entry.pop("finetune_steps", None)
+        entry.pop("finetune_kwargs", None)
+        return
+    algo_class = ALGOS[algo]
+    if algo_class.finetune_blocker is not None:
+        raise ConfigError(f"{algo} cannot be fine-tuned online: {algo_class.finetune_blocker}")
+    accepted = _finetune_arguments(algo_class)
+    kwargs = entry.setdefault("finetune_kwargs", {})
+    unknown = sorted(set(kwargs) - set(accepted))
+    if unknown:
+        raise ConfigError(f"Unknown finetune_kwargs {unknown} for {algo}; allowed: {accepted}")
+
+
+def _finetune_arguments(algo_class: type) -> list[str]:
+    """:return: The keyword arguments of ``algo_class.finetune()`` a config may set"""
+    names: list[str] = []
+    for klass in algo_class.__mro__:
+        if "finetune" in vars(klass):
+            parameters = inspect.signature(vars(klass)["finetune"]).parameters.values()
+            names += [p.name for p in parameters if p.kind == p.KEYWORD_ONLY and p.name not in (*FINETUNE_CLI_KEYS, *names)]
+    return names
 
 
 def _activation(name: str) -> type[nn.Module]:

@@ -32,6 +32,7 @@ from sb3_rlad.zoo.runs import (
     final_folder,
     find_run,
     finish_run,
+    online_transitions_path,
     remove_run_files,
     run_lock,
     run_slug,
@@ -83,6 +84,10 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
         )
     if args.n_timesteps > 0:
         overrides["n_timesteps"] = args.n_timesteps
+    if args.finetune_steps < 0:
+        raise ConfigError(f"--finetune-steps must be a number of environment steps >= 0, got {args.finetune_steps}")
+    if args.finetune_steps > 0:
+        overrides["finetune_steps"] = args.finetune_steps
     if args.dataset:
         overrides["dataset"] = args.dataset[0] if len(args.dataset) == 1 else list(args.dataset)
     is_rlad = issubclass(ALGOS[args.algo], RLADMixin)
@@ -197,7 +202,12 @@ def _make_model(
         return algo_class(
             dataset=buffer, seed=hyperparams["seed"], verbose=args.verbose, device=args.device, **model_kwargs(hyperparams)
         )
-    model = algo_class.load(start.model_path, dataset=buffer, device=args.device, verbose=args.verbose)
+    model = algo_class.load(
+        start.model_path, dataset=buffer, device=args.device, verbose=args.verbose, trusted=args.trust_files
+    )
+    online = online_transitions_path(start.model_path)
+    if model.finetune_start is not None and online.is_file():
+        model.load_replay_buffer(online)
     model.set_random_seed(hyperparams["seed"] + model.num_timesteps)
     return model
 
@@ -237,13 +247,16 @@ class AtomicCheckpointCallback(CheckpointCallback):
         return True
 
 
-def _trained_agent_config(
-    args: argparse.Namespace, hyperparams: dict[str, Any], done: int, n_timesteps: int
-) -> dict[str, Any]:
-    """The config of a continued agent: its own run's config if it has one, with the total number of steps."""
+def _trained_agent_config(args: argparse.Namespace, hyperparams: dict[str, Any], done: int) -> dict[str, Any]:
+    """
+    The config of a continued agent: its own run's config if it has one, with the total number of gradient
+    steps (none more when it is only fine-tuned: ``--finetune-steps`` without ``-n``) and the fine-tuning.
+    """
     agent_config = Path(args.trained_agent).parent / CONFIG_FILE
     config = load_yaml(agent_config) if agent_config.is_file() else dict(hyperparams)
-    return {**config, "n_timesteps": done + n_timesteps, "seed": hyperparams["seed"]}
+    more = 0 if args.finetune_steps > 0 and args.n_timesteps < 0 else hyperparams["n_timesteps"]
+    finetuning = {key: hyperparams[key] for key in ("finetune_steps", "finetune_kwargs") if key in hyperparams}
+    return {**config, "n_timesteps": done + more, "seed": hyperparams["seed"], **finetuning}
 
 
 def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
@@ -256,7 +269,9 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
     """
     hyperparams = run_hyperparams(args)
     # Loaded first: a missing dataset must not leave a run folder behind.
-    buffer = OfflineReplayBuffer.from_minari(dataset_ids(hyperparams), args.device, **hyperparams["dataset_kwargs"])
+    buffer = OfflineReplayBuffer.from_minari(
+        dataset_ids(hyperparams), args.device, trust_env_spec=args.trust_files, **hyperparams["dataset_kwargs"]
+    )
     algo_folder, slug = Path(args.log_folder) / args.algo, run_slug(args.env)
     while True:
         start = _start(args, hyperparams, algo_folder, slug)
@@ -278,7 +293,7 @@ def _train_in(
         done = model.num_timesteps
         callbacks = _callbacks(args, start.folder, buffer, hyperparams["seed"], start, done)
         if args.trained_agent:
-            hyperparams = _trained_agent_config(args, hyperparams, done, hyperparams["n_timesteps"])
+            hyperparams = _trained_agent_config(args, hyperparams, done)
         _write_run_files(args, argv, hyperparams, start)
         logger = _logger(args, start.folder, start, done)
     except BaseException:
@@ -293,13 +308,7 @@ def _train_in(
         )
     model.set_logger(logger)
     try:
-        model.learn(
-            hyperparams["n_timesteps"] - done,
-            callback=callbacks,
-            reset_num_timesteps=start.model_path is None,
-            progress_bar=args.progress,
-            **({} if args.log_interval < 0 else {"log_interval": args.log_interval}),
-        )
+        _learn(args, hyperparams, model, callbacks, fresh_model=start.model_path is None)
         save_model(model, start.folder / f"{run_slug(args.env)}.zip")
     finally:
         logger.close()
@@ -307,6 +316,30 @@ def _train_in(
     if args.verbose >= 1:
         print(f"Saved to {final}")
     return final
+
+
+def _learn(
+    args: argparse.Namespace,
+    hyperparams: dict[str, Any],
+    model: OfflineAlgorithm,
+    callbacks: list[BaseCallback],
+    fresh_model: bool,
+) -> None:
+    """The gradient steps of the offline phase that are left, then the environment steps of fine-tuning."""
+    offline_done = model.num_timesteps if model.finetune_start is None else model.finetune_start
+    if hyperparams["n_timesteps"] > offline_done:
+        model.learn(
+            hyperparams["n_timesteps"] - offline_done,
+            callback=callbacks,
+            reset_num_timesteps=fresh_model,
+            progress_bar=args.progress,
+            **({} if args.log_interval < 0 else {"log_interval": args.log_interval}),
+        )
+    online_left = hyperparams.get("finetune_steps", 0) - model.online_timesteps
+    if online_left > 0:
+        if args.verbose >= 1:
+            print(f"Fine-tuning online: {online_left:,} environment steps")
+        model.finetune(online_left, callback=callbacks, progress_bar=args.progress, **hyperparams["finetune_kwargs"])
 
 
 def _write_run_files(args: argparse.Namespace, argv: Sequence[str], hyperparams: dict[str, Any], start: Start) -> None:

@@ -18,6 +18,7 @@ import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_rlad.common.files import atomic_path
+from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.rlad import detector_path
 from sb3_rlad.zoo.config import load_yaml, plain_data
 
@@ -39,6 +40,7 @@ RUN_FILES = (
     "best_model.detector.pt",
     "rl_model_*_steps.zip",
     "rl_model_*_steps.detector.pt",
+    "rl_model_*_steps.online.pt",
     "events.out.tfevents.*",
 )
 
@@ -148,7 +150,7 @@ def remove_run_files(partial: Path, slug: str) -> None:
     :param partial: The folder (the caller holds its lock)
     :param slug: The dataset slug, which names the final model
     """
-    patterns = [*RUN_FILES, f"{slug}.zip", f"{slug}.detector.pt"]
+    patterns = [*RUN_FILES, f"{slug}.zip", f"{slug}.detector.pt", f"{slug}.online.pt"]
     # atomic_path's temporaries, left by a killed process: ".<name>.<random>"
     for pattern in [*patterns, *(f".{pattern}.*" for pattern in patterns)]:
         for path in partial.glob(pattern):
@@ -204,10 +206,16 @@ def checkpoints(folder: Path) -> dict[int, Path]:
     return dict(sorted(found.items()))
 
 
+def online_transitions_path(model_path: str | os.PathLike) -> Path:
+    """:return: Where the online transitions of a model being fine-tuned are saved: ``model.zip`` -> ``model.online.pt``"""
+    path = Path(model_path)
+    return path.with_name(f"{path.stem}.online.pt")
+
+
 def save_model(model: BaseAlgorithm, path: Path) -> None:
     """
-    Save a model (and an RLAD model's detector beside it) so that ``path`` only ever names a complete zip:
-    both are written under temporary names, the detector is renamed first, the zip last.
+    Save a model (and an RLAD model's detector, and the online transitions of a model being fine-tuned, beside
+    it) so that ``path`` only ever names a complete zip: the zip is renamed into place last.
 
     :param model: The model
     :param path: The ``.zip`` path
@@ -216,3 +224,5 @@ def save_model(model: BaseAlgorithm, path: Path) -> None:
         model.save(partial)
         if detector_path(partial).exists():
             os.replace(detector_path(partial), detector_path(path))
+        if isinstance(model, OfflineAlgorithm) and model.finetune_start is not None:
+            model.save_replay_buffer(online_transitions_path(path))

@@ -1,0 +1,305 @@
+"""Offline-to-online fine-tuning: finetune(), the mixed replay buffer, the RLAD terms online, save and resume."""
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+import yaml
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.noise import NormalActionNoise
+
+from sb3_rlad import train
+from sb3_rlad.bc import BC
+from sb3_rlad.common.callbacks import OfflineEvalCallback
+from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
+from sb3_rlad.common.reference_scores import ReferenceScores
+from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.iql import IQL
+from sb3_rlad.rlad_sac import RLADSAC
+from sb3_rlad.sac import OfflineSAC
+from sb3_rlad.td3_bc import TD3BC
+
+from helpers import Bandit, bandit_dataset, make
+
+SLUG = "sb3-rlad-pendulum-random-v0"
+
+
+class CountingEnv(gym.Wrapper):
+    """Counts the environment steps taken."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.steps = 0
+
+    def step(self, action: Any) -> Any:
+        self.steps += 1
+        return super().step(action)
+
+
+class TimeLimitedBandit(Bandit):
+    """The bandit with episodes of 3 steps, the last one cut by a time limit (truncated, not terminated)."""
+
+    def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[np.ndarray, dict]:
+        self._t = 0
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, reward, _, _, info = super().step(action)
+        self._t += 1
+        return obs, reward, False, self._t == 3, info
+
+
+def _transition(n_envs: int, reward: float, done: bool, truncated: bool) -> dict[str, Any]:
+    return {
+        "obs": np.full((n_envs, 2), 0.5, np.float32),
+        "next_obs": np.full((n_envs, 2), -0.5, np.float32),
+        "action": np.full((n_envs, 1), 0.25, np.float32),
+        "reward": np.full(n_envs, reward, np.float32),
+        "done": np.full(n_envs, done),
+        "infos": [{"TimeLimit.truncated": truncated} for _ in range(n_envs)],
+    }
+
+
+# The mixed replay buffer
+
+
+def test_a_batch_mixes_offline_and_online_rows_in_the_given_share() -> None:
+    th.manual_seed(0)
+    buffer = MixedReplayBuffer(bandit_dataset(noise=0.5, n=200), buffer_size=10, offline_fraction=0.25)
+    assert buffer.sample(64).rewards.max() <= 0  # no online row yet: the whole batch is offline
+    buffer.add(**_transition(1, reward=7.0, done=False, truncated=False))
+    batch = buffer.sample(64)
+    assert int((batch.rewards == 7.0).sum()) == 48  # 64 - round(0.25 * 64)
+    online = batch.rewards[:, 0] == 7.0
+    np.testing.assert_array_equal(batch.observations[online].numpy(), 0.5)
+    np.testing.assert_array_equal(batch.next_observations[online].numpy(), -0.5)
+    np.testing.assert_array_equal(batch.actions[online].numpy(), 0.25)
+
+
+def test_online_rows_follow_sb3_replay_buffer_semantics() -> None:
+    dataset = bandit_dataset(noise=0.5, n=200)
+    buffer = MixedReplayBuffer(dataset, buffer_size=3, offline_fraction=0.0, n_envs=2)
+    buffer.add(**_transition(2, reward=1.0, done=True, truncated=True))  # a time limit: keeps bootstrapping
+    buffer.add(**_transition(2, reward=2.0, done=True, truncated=False))  # wraps around the 3 rows
+    assert buffer.full and buffer.pos == 1 and buffer.online_size == 3
+    rows = {float(r): float(d) for r, d in zip(buffer._online[:, -2], buffer._online[:, -1], strict=True)}
+    assert rows == {1.0: 0.0, 2.0: 1.0}
+    assert buffer._online[:, -2].tolist() == [2.0, 1.0, 2.0]
+
+
+def test_online_rewards_get_the_datasets_reward_transform() -> None:
+    dataset = bandit_dataset(noise=0.5, n=200)
+    object.__setattr__(dataset.transforms, "reward_scale", 2.0)
+    object.__setattr__(dataset.transforms, "reward_bias", -1.0)
+    buffer = MixedReplayBuffer(dataset, buffer_size=4, offline_fraction=0.0)
+    buffer.add(**_transition(1, reward=3.0, done=False, truncated=False))
+    assert float(buffer._online[0, -2]) == 5.0
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [({"offline_fraction": 1.5}, "offline_fraction must lie in"),
+                                                 ({"buffer_size": 0}, "buffer_size must be a whole number")])  # fmt: skip
+def test_bad_buffer_settings_are_refused(kwargs: dict[str, Any], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        MixedReplayBuffer(bandit_dataset(noise=0.5, n=50), **{"buffer_size": 10, **kwargs})
+
+
+# finetune()
+
+
+def test_finetune_takes_exactly_the_requested_environment_steps() -> None:
+    env = CountingEnv(TimeLimitedBandit())
+    model = make(OfflineSAC, bandit_dataset(noise=0.5, n=200), env=env, batch_size=32)
+    model.learn(20)
+    assert env.steps == 0 and model.num_timesteps == 20
+    model.finetune(30, learning_starts=10, gradient_steps=2)
+    assert env.steps == 30 and model.online_timesteps == 30 and model.num_timesteps == 50
+    assert model._n_updates == 20 + 2 * 20  # updates once more than learning_starts env steps were collected
+    assert model.replay_buffer.online_size == 30
+    model.finetune(6, train_freq=3)
+    assert env.steps == 36 and model._n_updates == 60 + 2
+
+
+def test_finetune_refuses_step_counts_it_cannot_take_exactly() -> None:
+    model = make(OfflineSAC, bandit_dataset(noise=0.5, n=100), batch_size=16)
+    with pytest.raises(ValueError, match=r"total_timesteps \(10\) must be a multiple of train_freq \* n_envs \(4 \* 1\)"):
+        model.finetune(10, train_freq=4)
+    with pytest.raises(ValueError, match="total_timesteps must be a whole number >= 1, got 0"):
+        model.finetune(0)
+
+
+def test_behaviour_cloning_says_it_cannot_be_fine_tuned() -> None:
+    model = make(BC, bandit_dataset(noise=0.5, n=100))
+    with pytest.raises(NotImplementedError, match="BC cannot be fine-tuned online: behaviour cloning has no reward"):
+        model.finetune(10)
+
+
+@pytest.mark.parametrize("algo", [IQL, TD3BC])
+def test_baselines_continue_online_with_their_own_losses(algo: type) -> None:
+    model = make(algo, bandit_dataset(noise=0.5, n=200), batch_size=32)
+    model.learn(10)
+    model.finetune(20)
+    assert model.online_timesteps == 20 and model._n_updates == 30
+    if algo is TD3BC:  # a deterministic policy explores with TD3's Gaussian noise
+        assert isinstance(model.action_noise, NormalActionNoise) and np.allclose(model.action_noise._sigma, 0.1)
+
+
+def test_evaluations_mark_the_online_phase(tmp_path: Path) -> None:
+    model = make(OfflineSAC, bandit_dataset(noise=0.5, n=200), batch_size=32)
+    scores = ReferenceScores(-2.0, 0.0, "test")
+    evaluation = OfflineEvalCallback(Monitor(Bandit()), reference_scores=scores, n_eval_episodes=2, eval_freq=10,
+                                     log_path=str(tmp_path), verbose=0)  # fmt: skip
+    model.learn(20, callback=evaluation)
+    model.finetune(20, callback=evaluation)
+    with np.load(tmp_path / "evaluations.npz") as evaluations:
+        assert evaluations["timesteps"].tolist() == [10, 20, 30, 40]
+        assert evaluations["online_timesteps"].tolist() == [0, 0, 10, 20]
+
+
+# The RLAD terms online, save and resume
+
+
+def _rlad(**kwargs: Any) -> RLADSAC:
+    settings = {"detector": "action_density", "detector_kwargs": {"hidden_sizes": (8,), "n_components": 2},
+                "detector_fit_kwargs": {"epochs": 2}, "weight_fn": "none", "actor_penalty": 0.1,
+                "target_penalty": 0.1, "batch_size": 32}  # fmt: skip
+    return make(RLADSAC, bandit_dataset(noise=0.5, n=200), **(settings | kwargs))
+
+
+def test_penalties_decay_linearly_over_the_given_environment_steps() -> None:
+    model = _rlad()
+    model.learn(10)
+    assert float(model.penalty_scale) == 1.0
+    model.finetune(20, penalty_decay_steps=40)
+    assert float(model.penalty_scale) == pytest.approx(0.5)
+    model.finetune(40)  # the schedule goes on where it was
+    assert float(model.penalty_scale) == 0.0
+    kept = _rlad()
+    kept.learn(10)
+    kept.finetune(20)
+    assert float(kept.penalty_scale) == 1.0
+
+
+def test_a_saved_fine_tuning_continues_exactly_where_it_stopped(tmp_path: Path) -> None:
+    model = _rlad()
+    model.learn(10)
+    model.finetune(20, penalty_decay_steps=40, buffer_size=50)
+    model.save(tmp_path / "model.zip")
+    model.save_replay_buffer(tmp_path / "online.pt")
+    loaded = RLADSAC.load(tmp_path / "model.zip", env=Bandit(), dataset=model.dataset, device="cpu")
+    loaded.load_replay_buffer(tmp_path / "online.pt")
+    assert isinstance(loaded.replay_buffer, MixedReplayBuffer) and loaded.replay_buffer.buffer_size == 50
+    th.testing.assert_close(loaded.replay_buffer._online, model.replay_buffer._online, rtol=0, atol=0)
+    assert (loaded.replay_buffer.pos, loaded.online_timesteps, loaded.learning_starts) == (20, 20, 10)
+    loaded.finetune(10)
+    assert loaded.online_timesteps == 30 and float(loaded.penalty_scale) == pytest.approx(0.25)
+    assert loaded.replay_buffer.online_size == 30
+
+
+def test_online_transitions_of_another_dataset_are_refused(tmp_path: Path) -> None:
+    model = make(OfflineSAC, bandit_dataset(noise=0.5, n=100), batch_size=16)
+    model.finetune(4)
+    model.save_replay_buffer(tmp_path / "online.pt")
+    other = make(OfflineSAC, bandit_dataset(noise=0.5, n=100), batch_size=16)
+    other.dataset.dataset_name = "another"
+    with pytest.raises(ValueError, match=r"online.pt was collected beside arrays, not another"):
+        other.load_replay_buffer(tmp_path / "online.pt")
+
+
+# The command line
+
+
+@pytest.fixture
+def pendulum() -> None:
+    make_pendulum_dataset(n_steps=2000, seed=0)
+
+
+def _cli(tmp_path: Path, *extra: str) -> list[str]:
+    conf = tmp_path / "tiny.yml"
+    conf.write_text(yaml.safe_dump({"default": {
+        "n_timesteps": 1000, "policy": "MlpPolicy", "batch_size": 64, "policy_kwargs": "dict(net_arch=[32, 32])",
+        "finetune_kwargs": {"offline_fraction": 0.25, "learning_starts": 20},
+    }}))  # fmt: skip
+    return ["--algo", "sac", "--env", PENDULUM_DATASET_ID, "-n", "200", "--eval-freq", "100", "--eval-episodes", "2",
+            "-f", str(tmp_path / "logs"), "--seed", "0", "--verbose", "0", "-conf", str(conf), *extra]  # fmt: skip
+
+
+def _without_conf(argv: list[str]) -> list[str]:
+    """:return: ``argv`` without ``-conf FILE`` (``-i`` keeps the agent's own hyperparameters)"""
+    at = argv.index("-conf")
+    return argv[:at] + argv[at + 2 :]
+
+
+def test_the_cli_fine_tunes_after_the_offline_phase_in_the_same_run(tmp_path: Path, pendulum: None) -> None:
+    folder = train.main(_cli(tmp_path, "--finetune-steps", "200", "--save-freq", "150"))
+    with np.load(folder / "evaluations.npz") as evaluations:
+        assert evaluations["timesteps"].tolist() == [100, 200, 300, 400]
+        assert evaluations["online_timesteps"].tolist() == [0, 0, 100, 200]
+    config = yaml.safe_load((folder / "config.yml").read_text())
+    assert config["finetune_steps"] == 200 and config["finetune_kwargs"] == {"offline_fraction": 0.25, "learning_starts": 20}
+    model = OfflineSAC.load(folder / f"{SLUG}.zip", device="cpu")
+    assert (model.finetune_start, model.online_timesteps, model._n_updates) == (200, 200, 200 + 180)
+    assert (folder / f"{SLUG}.online.pt").is_file() and (folder / "rl_model_300_steps.online.pt").is_file()
+
+
+def test_an_interrupted_fine_tuning_resumes_from_its_checkpoint_with_its_online_transitions(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, pendulum: None
+) -> None:
+    """The checkpoint of env step 300 holds 99 transitions: SB3 calls the callbacks before it stores the step's."""
+    argv = _cli(tmp_path, "--finetune-steps", "200", "--save-freq", "150")
+    real_finetune = OfflineSAC.finetune
+
+    def crash_after_a_checkpoint(model: OfflineSAC, total_timesteps: int, **kwargs: Any) -> OfflineSAC:
+        real_finetune(model, 100, **kwargs)  # reaches the checkpoint at step 300 (100 online steps)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(OfflineSAC, "finetune", crash_after_a_checkpoint)
+    with pytest.raises(KeyboardInterrupt):
+        train.main(argv)
+    monkeypatch.setattr(OfflineSAC, "finetune", real_finetune)
+    loaded: list[int] = []
+    real_load = OfflineSAC.load_replay_buffer
+
+    def load_and_count(model: OfflineSAC, path: Path) -> None:
+        real_load(model, path)
+        loaded.append(model.replay_buffer.online_size)
+
+    monkeypatch.setattr(OfflineSAC, "load_replay_buffer", load_and_count)
+    folder = train.main(argv)
+    assert loaded == [99]
+    model = OfflineSAC.load(folder / f"{SLUG}.zip", device="cpu")
+    assert model.online_timesteps == 200 and model.num_timesteps == 400
+
+
+def test_a_trained_agent_is_fine_tuned_only(tmp_path: Path, pendulum: None) -> None:
+    first = train.main(_cli(tmp_path))
+    argv = _without_conf(_cli(tmp_path, "-i", str(first / f"{SLUG}.zip"), "--finetune-steps", "100"))
+    at = argv.index("-n")
+    folder = train.main(argv[:at] + argv[at + 2 :])  # no -n: no more gradient steps offline
+    model = OfflineSAC.load(folder / f"{SLUG}.zip", device="cpu")
+    assert (model.finetune_start, model.online_timesteps) == (200, 100)
+    # with -n, the agent first trains offline for that many more gradient steps
+    folder = train.main(argv)
+    model = OfflineSAC.load(folder / f"{SLUG}.zip", device="cpu")
+    assert (model.finetune_start, model.online_timesteps) == (400, 100)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--algo", "bc", "--finetune-steps", "10"], "bc cannot be fine-tuned online"),
+        (["--finetune-steps", "-3"], "--finetune-steps must be a number of environment steps >= 0"),
+    ],
+)
+def test_the_cli_refuses_fine_tuning_it_cannot_do(
+    tmp_path: Path, capsys: pytest.CaptureFixture, extra: list[str], message: str
+) -> None:
+    argv = _cli(tmp_path, *extra)
+    if "bc" in extra:
+        argv = _without_conf(argv)
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(argv)
+    assert exit_info.value.code == 2 and message in capsys.readouterr().err
+    assert not list((tmp_path / "logs").rglob("config.yml"))
