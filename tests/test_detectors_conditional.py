@@ -195,3 +195,16 @@ def test_pyod_detector_has_no_differentiable_score() -> None:
     detector = PyODDetector(knn_module.KNN(n_neighbors=5)).fit((observations, actions), device="cpu")
     with pytest.raises(TypeError, match="PyODDetector has no differentiable score"):
         detector.differentiable_score(th.as_tensor(observations), th.as_tensor(actions))
+
+
+def test_residual_action_features_pass_the_gradient_to_the_actions() -> None:
+    """With ``action_features="residual"`` the score depends on a through (a - mu(s)) / sigma(s): its gradient too."""
+    detector = make_detector("deep_svdd", action_features="residual", hidden_sizes=(32,), rep_dim=4)
+    detector.fit(conditional_pairs(2000, seed=0), epochs=10, batch_size=128, seed=0, device="cpu")
+    observations, actions = (th.as_tensor(array) for array in conditional_pairs(200, seed=4))
+    actions = actions[th.randperm(200, generator=th.Generator().manual_seed(0))].requires_grad_()
+    scores = detector.differentiable_score(observations, actions)
+    (gradient,) = th.autograd.grad(scores.sum(), actions)
+    assert (gradient.norm(dim=1) > 0).all()
+    direction = gradient / gradient.norm(dim=1, keepdim=True)
+    assert (detector.score(observations, actions.detach() - 1e-3 * direction) < scores.detach()).float().mean() > 0.95

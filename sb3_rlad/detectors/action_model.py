@@ -37,7 +37,6 @@ class ResidualActionModel(nn.Sequential):
         observations, actions = split_pairs(standardized, self.action_dim)
         return -self.distribution(observations).log_likelihood(actions).mean()
 
-    @th.no_grad()
     def residuals(self, standardized: th.Tensor) -> th.Tensor:
         """``(a - mu(s)) / sigma(s)`` of standardized (s, a) rows, shape (n, action_dim)."""
         observations, actions = split_pairs(standardized, self.action_dim)
