@@ -87,6 +87,9 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--eval-episodes", type=int, default=10, help="Episodes per evaluation; D4RL: 10")
     parser.add_argument("--save-freq", type=int, default=100_000, help="Checkpoint every n gradient steps, for resuming")
     parser.add_argument("--log-interval", type=int, default=1000, help="Gradient steps between two training log dumps")
+    parser.add_argument(
+        "--finetune-steps", type=int, default=0, help="Environment steps of online fine-tuning after each run (default 0)"
+    )
     parser.add_argument("--backend", choices=["local", "ray"], default="local", help="Where the runs execute")
     parser.add_argument("--ray-address", help="Address of an existing Ray cluster (default: a local Ray)")
     parser.add_argument("--max-workers", type=int, default=1, help="Runs at a time, or the local Ray's CPUs (default 1)")
@@ -106,6 +109,8 @@ def train_argv(args: argparse.Namespace, algo: str, dataset: str, seed: int) -> 
     if args.conf_file:
         conf = Path(args.conf_file)
         argv += ["-conf", str(conf / f"{algo}.yml" if conf.is_dir() else conf)]
+    if args.finetune_steps > 0:
+        argv += ["--finetune-steps", str(args.finetune_steps)]
     if args.hyperparams:
         argv += ["-params", *args.hyperparams]
     return argv
