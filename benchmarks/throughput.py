@@ -44,6 +44,7 @@ from sb3_rlad import (
     RLADCrossQ,
 )
 from sb3_rlad.common.files import write_text
+from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.detectors import DAGMM, ActionDensity, DeepSVDD
 from sb3_rlad.tqc import OfflineTQC
@@ -52,6 +53,9 @@ DATASET_ID = "mini-d4rl/halfcheetah/medium-v0"
 RESULTS = Path(__file__).parent / "results"
 POLICY_KWARGS = {"net_arch": [256, 256]}
 BATCH_SIZE = 256
+BASELINE = "SB3 SAC.train()"
+# The variants also measured on a fine-tuning batch (finetune(): half the batch from the online transitions)
+FINETUNE_ROWS = ("OfflineSAC", "RLADSAC action_density penalties")
 
 
 def load_data() -> OfflineReplayBuffer:
@@ -76,12 +80,17 @@ def load_data() -> OfflineReplayBuffer:
     )
 
 
-def make_variants(buffer: OfflineReplayBuffer) -> dict[str, Callable[[int], None]]:
-    """Each variant: a function doing n gradient steps (eager, then compiled where the algorithm has the path)."""
+def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[str, Callable[[int], None]]:
+    """
+    Each variant: a function doing n gradient steps (eager, then compiled where the algorithm has the path; the
+    rows of :data:`FINETUNE_ROWS` also on a fine-tuning batch, half from online transitions).
+
+    :param only: Keep the variants whose label contains this text (and SB3's SAC, the baseline)
+    """
     sac = SAC("MlpPolicy", buffer.make_env(), batch_size=BATCH_SIZE, policy_kwargs=dict(POLICY_KWARGS), seed=0, device="cpu")
     sac.replay_buffer = buffer
     sac.set_logger(configure(None, []))
-    variants: dict[str, Callable[[int], None]] = {"SB3 SAC.train()": partial(sac.train, batch_size=BATCH_SIZE)}
+    variants: dict[str, Callable[[int], None]] = {BASELINE: partial(sac.train, batch_size=BATCH_SIZE)}
     svdd = DeepSVDD().fit(buffer, epochs=1, seed=0, device="cpu")
     density = ActionDensity(atanh_actions=True).fit(buffer, epochs=1, seed=0, device="cpu")
     penalties = {"detector": density, "weight_fn": "none", "actor_penalty": 0.1, "target_penalty": 0.1}
@@ -107,7 +116,23 @@ def make_variants(buffer: OfflineReplayBuffer) -> dict[str, Callable[[int], None
                          compile_update=compiled, **{"policy_kwargs": dict(POLICY_KWARGS), **kwargs})  # fmt: skip
             model.set_logger(configure(None, []))
             variants[f"{label}{', compiled' if compiled else ''}"] = partial(model.train, batch_size=BATCH_SIZE)
-    return variants
+            if label in FINETUNE_ROWS:
+                model.replay_buffer = fine_tuning_buffer(buffer)
+                variants[f"{label}{', compiled' if compiled else ''}, fine-tuning batch"] = partial(
+                    model.train, batch_size=BATCH_SIZE
+                )
+    return {label: step for label, step in variants.items() if only is None or only in label or label == BASELINE}
+
+
+def fine_tuning_buffer(buffer: OfflineReplayBuffer, n_online: int = 5000) -> MixedReplayBuffer:
+    """:return: The buffer of fine-tuning, half of each batch from ``n_online`` transitions added as an env would"""
+    mixed = MixedReplayBuffer(buffer, buffer_size=100_000)
+    batch = buffer.sample(n_online)
+    for row in range(n_online):
+        rows = slice(row, row + 1)
+        mixed.add(batch.observations[rows].numpy(), batch.next_observations[rows].numpy(), batch.actions[rows].numpy(),
+                  batch.rewards[rows, 0].numpy(), batch.dones[rows, 0].numpy(), [{}])  # fmt: skip
+    return mixed
 
 
 def main() -> None:
@@ -115,11 +140,12 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--steps", type=int, default=500, help="gradient steps per measurement")
     parser.add_argument("--repeats", type=int, default=3, help="measurements per variant")
+    parser.add_argument("--only", help="measure only the variants whose label contains this text (and the baseline)")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
 
     buffer = load_data()
-    variants = make_variants(buffer)
+    variants = make_variants(buffer, args.only)
     timings: dict[str, list[float]] = {label: [] for label in variants}
     warmup_seconds = {}
     for label, step in variants.items():
@@ -132,7 +158,7 @@ def main() -> None:
             step(args.steps)
             timings[label].append(args.steps / (time.perf_counter() - start))
 
-    baseline = statistics.median(timings["SB3 SAC.train()"])
+    baseline = statistics.median(timings[BASELINE])
     rows = []
     for label, values in timings.items():
         speed = statistics.median(values)
@@ -147,7 +173,7 @@ def main() -> None:
         "rows": rows,
     }
     RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"throughput_{args.threads}threads.json"
+    path = RESULTS / f"throughput_{args.threads}threads{'' if args.only is None else '_' + args.only.replace(' ', '_')}.json"
     write_text(path, json.dumps(result, indent=2))
 
     print(f"{buffer.dataset_name}, batch {BATCH_SIZE}, 256x256, {args.threads} torch thread(s), median of {args.repeats}")

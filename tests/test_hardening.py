@@ -9,12 +9,17 @@ import numpy as np
 import pytest
 import test_zoo_cli
 import yaml
+from stable_baselines3.common.monitor import Monitor
 from test_zoo_cli import SLUG, Crash, train_args
 
 from sb3_rlad import OfflineReplayBuffer, evaluate, train
+from sb3_rlad.common.callbacks import OfflineEvalCallback
+from sb3_rlad.common.offline import DivergenceError
 from sb3_rlad.common.overrides import ConfigError
+from sb3_rlad.common.reference_scores import ReferenceScores
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.rlad_sac import RLADSAC
+from sb3_rlad.sac import OfflineSAC
 from sb3_rlad.zoo import experiment
 from sb3_rlad.zoo.config import resolve_hyperparams
 from sb3_rlad.zoo.runs import run_lock
@@ -51,6 +56,17 @@ def test_dataset_transforms_refuse_numbers_that_make_nan(kwargs: dict[str, Any],
             terminations=np.ones(100, bool), truncations=np.zeros(100, bool), observation_space=OBS_SPACE,
             action_space=ACTION_SPACE, device="cpu", **kwargs,
         )  # fmt: skip
+
+
+def test_a_diverged_model_is_not_evaluated() -> None:
+    """The guard runs before every evaluation, not only every divergence_check_interval updates."""
+    model = OfflineSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", batch_size=16,
+                       policy_kwargs=small_net(), max_abs_q=1e-12, divergence_check_interval=1000)  # fmt: skip
+    evaluation = OfflineEvalCallback(Monitor(Bandit()), reference_scores=ReferenceScores(-2.0, 0.0, "test"),
+                                     n_eval_episodes=1, eval_freq=10, verbose=0)  # fmt: skip
+    with pytest.raises(DivergenceError, match="diverged at gradient step 1: a Q-value exceeds max_abs_q"):
+        model.learn(50, callback=evaluation)
+    assert evaluation.evaluations_timesteps == []
 
 
 def test_a_batch_size_below_one_is_refused() -> None:

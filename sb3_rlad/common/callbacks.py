@@ -116,6 +116,9 @@ class OfflineEvalCallback(EvalCallback):
         if self.eval_freq <= 0 or self.n_calls % self.eval_freq != 0:
             return True
         assert self.reference_scores is not None
+        check_divergence = getattr(self.model, "check_divergence", None)
+        if check_divergence is not None:  # a diverged model is not evaluated: the error names the bad step
+            check_divergence()
         returns, lengths = evaluate_policy(
             self.model,
             self.eval_env,
