@@ -1,9 +1,13 @@
-"""Files from strangers: a dataset's env spec and a model zip load without running the code they name."""
+"""
+Files from strangers load without running the code they name, or are refused by name: a dataset's env spec, a
+model zip, a detector file.
+"""
 
 import base64
 import json
 import os
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -12,16 +16,20 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium.envs.registration import EnvSpec
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from stable_baselines3 import SAC
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.common.env_util import UnsafeEnvSpecError, registered_spec
 from sb3_rlad.common.safe_load import UnsafeModelFileError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.detectors import BaseDetector, DeepSVDD, DetectorFileError, PyODDetector, load_detector, make_detector
+from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.sac import OfflineSAC
 
-from helpers import Bandit, bandit_dataset, small_net
+from helpers import Bandit, bandit_dataset, make, small_net
 
 
 def _with_env_spec(minari_root: Path, **changes: Any) -> None:
@@ -196,3 +204,272 @@ def test_a_file_that_is_no_zip_is_refused_by_name(tmp_path: Path) -> None:
     (tmp_path / "model.zip").write_text("not a zip")
     with pytest.raises(UnsafeModelFileError, match=r"model.zip is not a model zip saved by SB3"):
         RLADSAC.load(tmp_path / "model.zip", device="cpu")
+
+
+# Detector files
+
+
+# The smallest network of each registered detector that saves
+TINY: dict[str, dict[str, Any]] = {
+    "deep_svdd": {"hidden_sizes": (8,), "rep_dim": 4},
+    "dagmm": {"hidden_sizes": (8,), "estimation_hidden_sizes": (4,), "n_components": 2},
+    "action_density": {"hidden_sizes": (8,), "n_components": 2},
+    "vae": {"hidden_sizes": (8,), "n_samples": 2},
+    "rnd": {"hidden_sizes": (8,), "embedding_dim": 4},
+}
+FIT: dict[str, Any] = {"epochs": 2, "batch_size": 64, "seed": 0, "device": "cpu"}
+# Far more memory than any test machine has: building it for real would fail or swap
+HUGE = 2**40
+Checkpoint = dict[str, Any]
+
+
+@pytest.fixture(scope="module")
+def dataset() -> OfflineReplayBuffer:
+    return bandit_dataset(noise=0.3, n=300)
+
+
+@pytest.fixture(scope="module")
+def fitted(dataset: OfflineReplayBuffer) -> dict[str, BaseDetector]:
+    return {name: make_detector(name, **kwargs).fit(dataset, **FIT) for name, kwargs in TINY.items()}
+
+
+@pytest.fixture
+def svdd(fitted: dict[str, BaseDetector]) -> BaseDetector:
+    return fitted["deep_svdd"]
+
+
+def tampered(detector: BaseDetector, path: Path, change: Callable[[Checkpoint], None]) -> Path:
+    """Save ``detector`` to ``path``, then apply ``change`` to the file's dictionary."""
+    detector.save(path)
+    checkpoint = th.load(path, weights_only=True)
+    change(checkpoint)
+    th.save(checkpoint, path)
+    return path
+
+
+def with_value(entry: str, key: str, value: Any, index: int = 0) -> Callable[[Checkpoint], None]:
+    """A change that writes ``value`` at ``checkpoint[entry][key]``, or at its element ``index`` for a tensor."""
+
+    def change(checkpoint: Checkpoint) -> None:
+        if isinstance(checkpoint[entry][key], th.Tensor):
+            checkpoint[entry][key].view(-1)[index] = value
+        else:
+            checkpoint[entry][key] = value
+
+    return change
+
+
+def refusal(path: Path) -> str:
+    """The message of the DetectorFileError that loading ``path`` raises, checked to be one line naming the file."""
+    with pytest.raises(DetectorFileError) as error:
+        load_detector(path, device="cpu")
+    message = str(error.value)
+    assert str(path) in message and "\n" not in message, message
+    return message
+
+
+def test_every_saveable_detector_has_a_tiny_configuration() -> None:
+    saveable = {name for name, cls in DETECTOR_REGISTRY.items() if not issubclass(cls, PyODDetector)}
+    assert saveable == set(TINY)
+
+
+@pytest.mark.parametrize("name", sorted(TINY))
+def test_a_good_file_round_trips_exactly(fitted: dict[str, BaseDetector], name: str, tmp_path: Path) -> None:
+    detector = fitted[name]
+    path = tmp_path / f"{name}.pt"
+    detector.save(path)
+    loaded = load_detector(path, device="cpu")
+    assert type(loaded) is type(detector) and loaded.get_params() == detector.get_params()
+    assert loaded.calibration_stats == detector.calibration_stats
+    assert (loaded.input_dim, loaded.action_dim, loaded.dataset_name) == (3, 1, "arrays")
+    probe = bandit_dataset(noise=1.0, n=64, seed=5)
+    assert th.equal(loaded.score(probe.observations, probe.actions), detector.score(probe.observations, probe.actions))
+
+
+def test_a_file_of_format_version_2_still_loads(svdd: BaseDetector, tmp_path: Path) -> None:
+    def as_version_2(checkpoint: Checkpoint) -> None:
+        checkpoint["format_version"] = 2
+        del checkpoint["dataset_name"]
+
+    loaded = load_detector(tampered(svdd, tmp_path / "v2.pt", as_version_2), device="cpu")
+    assert loaded.dataset_name is None
+    observations, actions = np.zeros((4, 2), np.float32), np.zeros((4, 1), np.float32)
+    assert th.equal(loaded.score(observations, actions), svdd.score(observations, actions))
+
+
+# 1. NaN or inf in a stored tensor or statistic
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (with_value("state_dict", "encoder.0.weight", float("nan"), index=5), "state_dict tensor 'encoder.0.weight'"),
+        (with_value("state_dict", "center", float("inf")), "state_dict tensor 'center'"),
+        (with_value("calibration", "std", float("nan")), "calibration statistic 'std'"),
+        (with_value("calibration", "iqr", float("-inf")), "calibration statistic 'iqr'"),
+        (with_value("input_stats", "mean", float("inf"), index=1), "input mean"),
+    ],
+)
+def test_non_finite_values_are_refused(
+    svdd: BaseDetector, tmp_path: Path, change: Callable[[Checkpoint], None], field: str
+) -> None:
+    assert field in refusal(tampered(svdd, tmp_path / "nan.pt", change))
+
+
+@settings(
+    max_examples=25,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(data=st.data(), bad=st.sampled_from([float("nan"), float("inf"), float("-inf")]))
+def test_a_non_finite_value_anywhere_in_any_detector_is_found(
+    fitted: dict[str, BaseDetector], tmp_path: Path, data: st.DataObject, bad: float
+) -> None:
+    detector = fitted[data.draw(st.sampled_from(sorted(TINY)), label="detector")]
+    tensors = {key: value for key, value in detector.state_dict().items() if value.is_floating_point() and value.numel()}
+    key = data.draw(st.sampled_from(sorted(tensors)), label="tensor")
+    index = data.draw(st.integers(0, tensors[key].numel() - 1), label="index")
+    path = tampered(detector, tmp_path / "bad.pt", with_value("state_dict", key, bad, index))
+    assert f"state_dict tensor {key!r} holds NaN or infinite values" in refusal(path)
+
+
+# 2. A zero or negative input std
+
+
+@pytest.mark.parametrize("std", [0.0, -1.5])
+def test_an_input_std_that_is_not_positive_is_refused(svdd: BaseDetector, tmp_path: Path, std: float) -> None:
+    path = tampered(svdd, tmp_path / "std.pt", with_value("input_stats", "std", std, index=1))
+    assert f"input std must be positive, but feature 1 has std {std!r}" in refusal(path)
+
+
+# 3. Hyperparameters that would build networks of other sizes than the stored tensors, or that are no literals
+
+
+@pytest.mark.parametrize(
+    ("name", "kwarg", "value", "tensor"),
+    [
+        ("deep_svdd", "hidden_sizes", (HUGE,), "encoder.0.weight"),
+        ("deep_svdd", "rep_dim", HUGE, "center"),
+        ("dagmm", "n_components", HUGE, "mixture_weights"),
+        ("action_density", "n_components", HUGE, "network.2.weight"),
+        ("vae", "latent_dim", HUGE, "encoder.2.weight"),
+        ("rnd", "embedding_dim", HUGE, "predictor.network.2.weight"),
+    ],
+)
+def test_hyperparameters_that_build_other_shapes_are_refused_before_any_allocation(
+    fitted: dict[str, BaseDetector], tmp_path: Path, name: str, kwarg: str, value: Any, tensor: str
+) -> None:
+    message = refusal(tampered(fitted[name], tmp_path / "sizes.pt", with_value("kwargs", kwarg, value)))
+    assert f"state_dict tensor {tensor!r} of shape" in message and "does not match the shape" in message
+
+
+def test_a_deeper_network_than_the_stored_tensors_is_refused(svdd: BaseDetector, tmp_path: Path) -> None:
+    path = tampered(svdd, tmp_path / "deeper.pt", with_value("kwargs", "hidden_sizes", (8,) * 1000))
+    assert "the state_dict lacks tensor 'decoder." in refusal(path)
+
+
+def test_broadcast_tensors_that_declare_huge_shapes_are_refused(svdd: BaseDetector, tmp_path: Path) -> None:
+    """A tensor of stride 0 declares any shape in a few bytes: with hyperparameters to match, the shapes agree."""
+    with th.device("meta"):
+        huge = DeepSVDD(**{**TINY["deep_svdd"], "hidden_sizes": (HUGE,)})
+        huge._build_networks(3, 1)
+
+    def broadcast(checkpoint: Checkpoint) -> None:
+        checkpoint["kwargs"]["hidden_sizes"] = (HUGE,)
+        for key, value in huge.state_dict().items():
+            if value.shape != checkpoint["state_dict"][key].shape:
+                checkpoint["state_dict"][key] = th.zeros((), dtype=value.dtype).expand(value.shape)
+
+    path = tampered(svdd, tmp_path / "broadcast.pt", broadcast)
+    assert path.stat().st_size < 100_000
+    assert f"state_dict tensor 'encoder.0.weight' of shape ({HUGE}, 3) is not a dense CPU tensor" in refusal(path)
+
+
+@pytest.mark.parametrize("value", [th.tensor([8]), (th.tensor(8),), {"width": 8}])
+def test_hyperparameters_must_be_literals(svdd: BaseDetector, tmp_path: Path, value: Any) -> None:
+    path = tampered(svdd, tmp_path / "literal.pt", with_value("kwargs", "hidden_sizes", value))
+    assert "hyperparameter 'hidden_sizes' holds a" in refusal(path)
+
+
+# 4. Files that are no torch files at all
+
+
+def write_text(path: Path) -> None:
+    path.write_text("hopper-medium detector, fitted on Tuesday\n")
+
+
+def write_truncated(path: Path) -> None:
+    th.save({"state_dict": {"weight": th.ones(1000)}}, path)
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def write_model_zip(path: Path) -> None:
+    """An SB3 model zip given where its detector file was expected."""
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("data", '{"policy_class": "MlpPolicy"}')
+
+
+NOT_TORCH = "not a readable sb3-rlad detector file (a torch.save() file of tensors and primitive types only)"
+
+
+@pytest.mark.parametrize(
+    ("write", "reason"),
+    [
+        (write_text, NOT_TORCH),
+        (lambda path: path.write_bytes(b""), NOT_TORCH),
+        (write_truncated, NOT_TORCH),
+        (write_model_zip, NOT_TORCH),
+        (lambda path: path.mkdir(), "not a readable sb3-rlad detector file: Is a directory"),
+    ],
+)
+def test_files_that_are_no_torch_files_are_refused(tmp_path: Path, write: Callable[[Path], None], reason: str) -> None:
+    path = tmp_path / "detector.pt"
+    write(path)
+    assert reason in refusal(path)
+
+
+@settings(
+    max_examples=40,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(content=st.binary(max_size=2_000))
+def test_any_bytes_give_a_detector_file_error(tmp_path: Path, content: bytes) -> None:
+    path = tmp_path / "bytes.pt"
+    path.write_bytes(content)
+    refusal(path)
+
+
+# 5. The dataset a detector was fitted on
+
+
+def test_the_observation_action_split_must_match_the_models_spaces(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    # Observation + action dimension 3, as the bandit's 2 + 1, but split 1 + 2
+    detector = DeepSVDD(**TINY["deep_svdd"]).fit((rng.normal(size=(300, 1)), rng.normal(size=(300, 2))), **FIT)
+    detector.save(tmp_path / "split.pt")
+    for given_detector in (detector, tmp_path / "split.pt"):
+        with pytest.raises(ValueError, match=r"observations of shape \(1,\) and actions of shape \(2,\), not the shapes "
+                                             r"\(2,\) and \(1,\) of the model's spaces"):  # fmt: skip
+            make(RLADSAC, bandit_dataset(noise=0.3, n=100), detector=given_detector)
+
+
+def test_a_detector_fitted_on_another_dataset_gives_a_warning(tmp_path: Path) -> None:
+    other = bandit_dataset(noise=0.3, n=300, seed=1)
+    other.dataset_name = "bandit/other-behaviour-v0"
+    make_detector("deep_svdd", **TINY["deep_svdd"]).fit(other, **FIT).save(tmp_path / "other.pt")
+    assert th.load(tmp_path / "other.pt", weights_only=True)["dataset_name"] == "bandit/other-behaviour-v0"
+    with pytest.warns(UserWarning, match="fitted on the dataset bandit/other-behaviour-v0, the model's is arrays"):
+        model = make(RLADSAC, bandit_dataset(noise=0.3, n=100), detector=tmp_path / "other.pt")
+    assert model.detector is not None and model.detector.dataset_name == "bandit/other-behaviour-v0"
+
+
+def test_a_detector_fitted_on_the_models_dataset_gives_no_warning(
+    svdd: BaseDetector, recwarn: pytest.WarningsRecorder
+) -> None:
+    make(RLADSAC, bandit_dataset(noise=0.3, n=100), detector=svdd)
+    assert not [warning for warning in recwarn if "fitted on the dataset" in str(warning.message)]
