@@ -6,11 +6,13 @@ import pytest
 import torch as th
 
 from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad.bc import BC, GaussianBC
 from sb3_rlad.bear import BEAR
 from sb3_rlad.common import fast_step, offline
 from sb3_rlad.common.fast_step import FunctionalAdam, adam_tensors, adam_update
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
+from sb3_rlad.iql import IQL
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
 from sb3_rlad.rlad_tqc import RLADTQC
@@ -163,10 +165,11 @@ def test_auto_compiles_long_runs_only(pendulum: OfflineReplayBuffer, svdd: DeepS
         RLADSAC("MlpPolicy", dataset=pendulum, detector=svdd, device="cpu", policy_kwargs=sgd, compile_update=True)
 
 
-@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC])
+@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC, BC, GaussianBC, IQL])
 def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, algo: type) -> None:
-    """TD3's two graphs (with and without the delayed actor update) and TQC's, against the eager step."""
-    kwargs: dict[str, Any] = {} if algo is TD3BC else {"detector": svdd, "actor_penalty": 0.5, "target_penalty": 0.5}
+    """TD3's two graphs (with and without the delayed actor update), TQC's, and the baselines', against the eager step."""
+    rlad = algo in (RLADTD3, RLADTQC)
+    kwargs: dict[str, Any] = {"detector": svdd, "actor_penalty": 0.5, "target_penalty": 0.5} if rlad else {}
     net = small_net(n_quantiles=5) if algo is RLADTQC else small_net()
     settings = {"batch_size": 64, "seed": 0, "device": "cpu", "policy_kwargs": net, **kwargs}
     eager = algo("MlpPolicy", dataset=pendulum, compile_update=False, **settings)

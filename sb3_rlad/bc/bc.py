@@ -9,6 +9,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.bc.policies import ActorPolicy, DeterministicActor, DeterministicPolicy, GaussianActor, GaussianPolicy
+from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.offline import DatasetLike, OfflineAlgorithm
 from sb3_rlad.common.target_update import TargetUpdater
@@ -97,6 +98,7 @@ class BC(OfflineAlgorithm, _OffPolicyHost):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": DeterministicPolicy}
+    compilable = True
     finetune_blocker: ClassVar[str | None] = (
         "behaviour cloning has no reward or critic to improve with online data (fine-tune IQL or TD3BC)"
     )
@@ -133,23 +135,34 @@ class BC(OfflineAlgorithm, _OffPolicyHost):
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         self._n_updates += 1
-        actor_loss = self._actor_step(data, None)
-        self.record_update({"actor_loss": actor_loss}, None)
+        update = self._update if self._compiled_update is None else self._compiled_update
+        losses, q_values = update(data, *self._step_optimizers())
+        self.update_targets()
+        self.record_update(losses, q_values)
 
-    def _actor_step(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
+    def _update(self, data: ReplayBufferSamples, actor_optimizer: StepOptimizer) -> tuple[dict[str, th.Tensor], None]:
         """
-        One actor update on ``mean_b[w_b l(s_b, a_b)]``, ``l`` the actor's per-sample ``cloning_loss``
-        (squared error or negative log-likelihood).
+        One actor update on the cloning loss ``mean_b l(s_b, a_b)``.
 
         :param data: The batch
-        :param weights: Detached per-sample weights, shape (batch, 1), or None (plain behaviour cloning)
-        :return: The loss
+        :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
+        :return: The detached loss, and no Q-values (behaviour cloning has no critic)
         """
-        actor_loss = weighted_mean(self.actor.cloning_loss(data.observations, data.actions), weights)
-        self.actor.optimizer.zero_grad()
-        actor_loss.backward()
-        self.actor.optimizer.step()
-        return actor_loss
+        actor_loss = self._cloning_loss(data, None)
+        descend(actor_loss, actor_optimizer)
+        return {"actor_loss": actor_loss.detach()}, None
+
+    def _cloning_loss(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
+        """
+        :param data: The batch
+        :param weights: Detached per-sample weights, shape (batch, 1), or None (plain behaviour cloning)
+        :return: ``mean_b[w_b l(s_b, a_b)]``, ``l`` the actor's per-sample ``cloning_loss`` (squared error or
+            negative log-likelihood)
+        """
+        return weighted_mean(self.actor.cloning_loss(data.observations, data.actions), weights)
+
+    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
+        return [self.policy.actor.optimizer]
 
     # Called while the model is set up, before the aliases exist
     def _optimizers(self) -> list[th.optim.Optimizer]:

@@ -189,7 +189,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if self._compiled_update is None:
             self._compiled_update = compile_step(self._update, self.device)
 
-    def _update(self, *args: Any) -> tuple[dict[str, th.Tensor], th.Tensor]:
+    def _update(self, *args: Any) -> tuple[dict[str, th.Tensor], th.Tensor | None]:
         """The algorithm's whole update of one batch, as a function of tensors (compilable algorithms)."""
         raise NotImplementedError
 

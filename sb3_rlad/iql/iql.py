@@ -4,11 +4,12 @@ import math
 from typing import Any, ClassVar, Literal, TypeVar
 
 import torch as th
-import torch.nn.functional as F
 from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.bc.bc import GaussianBC
+from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.iql.policies import IQLPolicy, ValueNetwork
@@ -136,33 +137,44 @@ class IQL(GaussianBC):
         self.critic_target = self.policy.critic_target
         self.value = self.policy.value
 
-    def _gradient_step(self, data: ReplayBufferSamples) -> None:
-        self._n_updates += 1
+    def _update(  # type: ignore[override]
+        self,
+        data: ReplayBufferSamples,
+        value_optimizer: StepOptimizer,
+        actor_optimizer: StepOptimizer,
+        critic_optimizer: StepOptimizer,
+    ) -> tuple[dict[str, th.Tensor], th.Tensor]:
+        """
+        The value, actor and critic updates of one batch, in the order of the authors' code.
+
+        :param data: The batch
+        :param value_optimizer: The value network's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
+        :param actor_optimizer: The actor's optimizer
+        :param critic_optimizer: The critic's optimizer
+        :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
+        """
         observations, actions = data.observations, data.actions
         with th.no_grad():
             q_values, _ = th.min(th.cat(self.critic_target(observations, actions), dim=1), dim=1, keepdim=True)
 
         value_loss = expectile_loss(q_values - self.value(observations), self.expectile)
-        self.value.optimizer.zero_grad()
-        value_loss.backward()
-        self.value.optimizer.step()
+        descend(value_loss, value_optimizer)
 
         with th.no_grad():
             values, next_values = self.value(th.cat([observations, data.next_observations])).chunk(2)
             advantage_weights = th.exp(self.beta * (q_values - values)).clamp(max=self.max_weight)
             target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_values
-        actor_loss = self._actor_step(data, advantage_weights)
+        actor_loss = self._cloning_loss(data, advantage_weights)
+        descend(actor_loss, actor_optimizer)
 
         current_q_values = self.critic(observations, actions)
-        critic_loss = sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
-        assert isinstance(critic_loss, th.Tensor)
-        self.critic.optimizer.zero_grad()
-        critic_loss.backward()
-        self.critic.optimizer.step()
-        self.update_targets()
-
+        critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, None)
+        descend(critic_loss, critic_optimizer)
         losses = {"value_loss": value_loss, "actor_loss": actor_loss, "critic_loss": critic_loss}
-        self.record_update(losses, th.cat(current_q_values, dim=1))
+        return {name: loss.detach() for name, loss in losses.items()}, th.cat(current_q_values, dim=1).detach()
+
+    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
+        return [self.policy.value.optimizer, self.policy.actor.optimizer, self.policy.critic.optimizer]
 
     def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
         """With the cosine schedule, the actor's learning rate is ``learning_rate`` times the cosine decay."""
