@@ -18,11 +18,13 @@ from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.reference_scores import ReferenceScores
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.iql import IQL
+from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.sac import OfflineSAC
 from sb3_rlad.td3_bc import TD3BC
+from sb3_rlad.zoo.algos import ALGOS
 
-from helpers import Bandit, bandit_dataset, make
+from helpers import Bandit, bandit_dataset, make, small_net
 
 SLUG = "sb3-rlad-pendulum-random-v0"
 
@@ -303,3 +305,21 @@ def test_the_cli_refuses_fine_tuning_it_cannot_do(
         train.main(argv)
     assert exit_info.value.code == 2 and message in capsys.readouterr().err
     assert not list((tmp_path / "logs").rglob("config.yml"))
+
+
+@pytest.mark.parametrize("name", sorted(ALGOS))
+def test_every_algorithm_is_fine_tuned_or_says_why_not(name: str) -> None:
+    algo = ALGOS[name]
+    net = {"crossq": {"net_arch": [16, 16]}, "tqc": small_net(n_quantiles=5)}
+    kwargs: dict[str, Any] = {"policy_kwargs": next((v for k, v in net.items() if k in name), small_net()), "batch_size": 16}
+    if issubclass(algo, RLADMixin):
+        kwargs |= {"detector": "action_density", "detector_kwargs": {"hidden_sizes": (8,), "n_components": 2},
+                   "detector_fit_kwargs": {"epochs": 1}}  # fmt: skip
+    model = make(algo, bandit_dataset(noise=0.5, n=200), **kwargs)
+    model.learn(5)
+    if algo.finetune_blocker is not None:
+        with pytest.raises(NotImplementedError, match="cannot be fine-tuned online"):
+            model.finetune(8)
+        return
+    model.finetune(8)
+    assert model.online_timesteps == 8 and model._n_updates == 13 and model.replay_buffer.online_size == 8
