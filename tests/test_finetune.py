@@ -164,7 +164,7 @@ def test_evaluations_mark_the_online_phase(tmp_path: Path) -> None:
 
 
 def _rlad(**kwargs: Any) -> RLADSAC:
-    settings = {"detector": "action_density", "detector_kwargs": {"hidden_sizes": (8,), "n_components": 2},
+    settings: dict[str, Any] = {"detector": "action_density", "detector_kwargs": {"hidden_sizes": (8,), "n_components": 2},
                 "detector_fit_kwargs": {"epochs": 2}, "weight_fn": "none", "actor_penalty": 0.1,
                 "target_penalty": 0.1, "batch_size": 32}  # fmt: skip
     return make(RLADSAC, bandit_dataset(noise=0.5, n=200), **(settings | kwargs))
@@ -193,6 +193,7 @@ def test_a_saved_fine_tuning_continues_exactly_where_it_stopped(tmp_path: Path) 
     loaded = RLADSAC.load(tmp_path / "model.zip", env=Bandit(), dataset=model.dataset, device="cpu")
     loaded.load_replay_buffer(tmp_path / "online.pt")
     assert isinstance(loaded.replay_buffer, MixedReplayBuffer) and loaded.replay_buffer.buffer_size == 50
+    assert isinstance(model.replay_buffer, MixedReplayBuffer)
     th.testing.assert_close(loaded.replay_buffer._online, model.replay_buffer._online, rtol=0, atol=0)
     assert (loaded.replay_buffer.pos, loaded.online_timesteps, loaded.learning_starts) == (20, 20, 10)
     loaded.finetune(10)
@@ -266,6 +267,7 @@ def test_an_interrupted_fine_tuning_resumes_from_its_checkpoint_with_its_online_
 
     def load_and_count(model: OfflineSAC, path: Path) -> None:
         real_load(model, path)
+        assert isinstance(model.replay_buffer, MixedReplayBuffer)
         loaded.append(model.replay_buffer.online_size)
 
     monkeypatch.setattr(OfflineSAC, "load_replay_buffer", load_and_count)

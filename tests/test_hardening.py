@@ -377,7 +377,7 @@ def test_rewards_that_are_not_numbers_are_refused(rewards: list[Any]) -> None:
 def test_a_field_of_the_wrong_shape_is_refused_with_both_shapes(obs_dim: int, action_dim: int, rows: int, extra: int) -> None:
     observation_space = gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
     action_space = gym.spaces.Box(-1, 1, (action_dim,), np.float32)
-    arrays = {
+    arrays: dict[str, Any] = {
         "observations": np.zeros((rows, obs_dim)),
         "next_observations": np.zeros((rows, obs_dim)),
         "actions": np.zeros((rows, action_dim + extra)),
