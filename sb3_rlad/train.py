@@ -21,7 +21,7 @@ from stable_baselines3.common.logger import SummaryWriter
 from sb3_rlad.common.overrides import ConfigError, StoreDict
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.experiment import seeded, train
+from sb3_rlad.zoo.experiment import resolve_seed, train
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
         parser.error(f"--trained-agent must be an existing .zip file, got {args.trained_agent!r}")
     if args.tensorboard_log is not None and SummaryWriter is None:
         parser.error("--tensorboard-log needs TensorBoard: pip install tensorboard")
-    args.seed = seeded(args.seed)
+    args.seed = resolve_seed(args.seed)
     if args.num_threads > 0:
         th.set_num_threads(args.num_threads)
     try:

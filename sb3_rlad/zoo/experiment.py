@@ -351,6 +351,6 @@ def _write_run_files(args: argparse.Namespace, argv: Sequence[str], hyperparams:
     (start.folder / COMMAND_FILE).write_text(" ".join(["python -m sb3_rlad.train", *argv]) + "\n")
 
 
-def seeded(seed: int) -> int:
+def resolve_seed(seed: int) -> int:
     """:return: ``seed``, or a random one when it is negative (RL Zoo's ``--seed -1``)"""
     return seed if seed >= 0 else int(np.random.randint(2**31 - 1))
