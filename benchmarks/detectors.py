@@ -9,7 +9,7 @@ policy is known (the online SAC agents in ``--policies``): ``-log pi(a|s)`` unde
 (b) with every action clipped to +-0.99 before scoring: (b)'s clipped noise puts many action coordinates exactly
 at a bound, where no dataset action is, and that column shows what is left once a scorer cannot see it.
 
-    MINARI_DATASETS_PATH=../shared/datasets python benchmarks/detectors.py [--envs hopper halfcheetah] [--skip-1m]
+    MINARI_DATASETS_PATH=/path/to/datasets python benchmarks/detectors.py [--envs hopper halfcheetah] [--skip-1m]
 
 Writes ``benchmarks/results/detectors.json`` and prints markdown tables.
 """
@@ -206,11 +206,13 @@ def main() -> None:
     parser.add_argument("--envs", nargs="+", default=["hopper", "halfcheetah"])
     parser.add_argument("--detectors", nargs="+", default=DEFAULT_DETECTORS, help="name[:residual,atanh]")
     parser.add_argument("--fit-threads", type=int, default=2)
-    parser.add_argument("--policies", type=Path, default=Path("../shared/policies"), help="the datasets' SB3 SAC agents")
+    parser.add_argument("--policies", type=Path, help="folder of the SB3 SAC agents that made the datasets (<env>-*.zip)")
     parser.add_argument("--skip-expert", action="store_true", help="skip the expert datasets' table")
     parser.add_argument("--skip-1m", action="store_true", help="skip the 1M x 23 Deep SVDD fit timing")
     parser.add_argument("-o", "--output", type=Path, default=RESULTS, help=f"results file (default {RESULTS})")
     args = parser.parse_args()
+    if args.policies is None and not args.skip_expert:
+        parser.error("the expert table needs --policies FOLDER (the SB3 SAC agents that made the datasets), or --skip-expert")
     rows = [row for env in args.envs for row in benchmark_env(env, args.detectors, args.fit_threads)]
     result: dict = {"rows": rows, "fit_threads": args.fit_threads, "score_threads": 1, "cpu_count": os.cpu_count()}
     if not args.skip_expert:

@@ -1,7 +1,7 @@
 """
 Loading time, memory and sampling speed of OfflineReplayBuffer.
 
-Usage: ``MINARI_DATASETS_PATH=../shared/datasets python benchmarks/offline_buffer.py [--transitions 1000000]``
+Usage: ``MINARI_DATASETS_PATH=/path/to/datasets python benchmarks/offline_buffer.py [--transitions 1000000]``
 
 Cases: every local ``mini-d4rl`` dataset and medium-expert (medium + expert), plus a synthetic
 HalfCheetah-shaped dataset of ``--transitions`` steps written once as a Minari dataset and as a

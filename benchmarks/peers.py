@@ -3,7 +3,7 @@ Peer check: this project's BC, TD3BC, CQL, IQL and BEAR against d3rlpy's impleme
 
 Usage::
 
-    MINARI_DATASETS_PATH=../shared/datasets python benchmarks/peers.py \\
+    MINARI_DATASETS_PATH=/path/to/datasets python benchmarks/peers.py \\
         --datasets mini-d4rl/hopper/medium-v0 mini-d4rl/halfcheetah/medium-replay-v0 \\
         --algos bc td3_bc cql iql bear --steps 30000 --seeds 0 1 --eval-episodes 10 --jobs 2
 

@@ -2,7 +2,7 @@
 One fit of the D_ood extractor on hopper-medium: the MC-dropout variances of 10,000 random-policy steps
 against the threshold factor (writes ood_factors.json next to this file).
 
-    MINARI_DATASETS_PATH=../shared/datasets python benchmarks/results/analysis/hopper-medium/ood_factors.py
+    MINARI_DATASETS_PATH=/path/to/datasets python benchmarks/results/analysis/hopper-medium/ood_factors.py
 """
 
 import json
