@@ -22,6 +22,7 @@ from sb3_rlad.common.overrides import ConfigError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import dataset_ids, load_yaml
+from sb3_rlad.zoo.experiment import UNTRUSTED_FILE_ERRORS
 from sb3_rlad.zoo.runs import CONFIG_FILE, checkpoints, latest_run_id, list_runs, run_slug
 
 
@@ -110,7 +111,7 @@ def main(argv: Sequence[str] | None = None) -> tuple[float, float]:
         th.set_num_threads(args.num_threads)
     try:
         return evaluate_run(args)
-    except (ConfigError, FileNotFoundError) as error:
+    except (ConfigError, FileNotFoundError, *UNTRUSTED_FILE_ERRORS) as error:
         parser.exit(2, f"{parser.prog}: error: {error}\n")
 
 

@@ -21,7 +21,7 @@ from stable_baselines3.common.logger import SummaryWriter
 from sb3_rlad.common.overrides import ConfigError, StoreDict
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.experiment import resolve_seed, train
+from sb3_rlad.zoo.experiment import UNTRUSTED_FILE_ERRORS, resolve_seed, train
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -85,7 +85,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
         th.set_num_threads(args.num_threads)
     try:
         return train(args, list(argv) if argv is not None else sys.argv[1:])
-    except (ConfigError, FileNotFoundError) as error:
+    except (ConfigError, FileNotFoundError, *UNTRUSTED_FILE_ERRORS) as error:
         parser.exit(2, f"{parser.prog}: error: {error}\n")
 
 

@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from stable_baselines3 import SAC
 
-from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad import OfflineReplayBuffer, train
 from sb3_rlad.common.env_util import UnsafeEnvSpecError, registered_spec
 from sb3_rlad.common.safe_load import UnsafeModelFileError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
@@ -473,3 +473,33 @@ def test_a_detector_fitted_on_the_models_dataset_gives_no_warning(
 ) -> None:
     make(RLADSAC, bandit_dataset(noise=0.3, n=100), detector=svdd)
     assert not [warning for warning in recwarn if "fitted on the dataset" in str(warning.message)]
+
+
+# The command line
+
+
+def test_the_cli_refuses_a_tampered_dataset_in_one_line_and_runs_nothing(
+    minari_root: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    marker = tmp_path / "ran"
+    _with_env_spec(minari_root, entry_point="os:system", kwargs={"command": f"touch {marker}"})
+    argv = ["--algo", "sac", "--env", PENDULUM_DATASET_ID, "-n", "10", "--eval-freq", "5", "--eval-episodes", "1",
+            "-f", str(tmp_path / "logs"), "--seed", "0", "--verbose", "0"]  # fmt: skip
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(argv)
+    assert exit_info.value.code == 2 and not marker.exists()
+    assert "names entry point 'os:system'" in capsys.readouterr().err
+    assert not list((tmp_path / "logs").rglob("*.yml"))
+
+
+def test_the_cli_refuses_a_tampered_zip_in_one_line_and_runs_nothing(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    make_pendulum_dataset(n_steps=200, seed=0)
+    model = OfflineSAC("MlpPolicy", dataset=PENDULUM_DATASET_ID, device="cpu", policy_kwargs=small_net(), batch_size=8)
+    model.save(tmp_path / "agent.zip")
+    _tamper(tmp_path / "agent.zip", extra=_pickled(_RunsCode(tmp_path / "ran")))
+    argv = ["--algo", "sac", "--env", PENDULUM_DATASET_ID, "-i", str(tmp_path / "agent.zip"), "-n", "5",
+            "--eval-freq", "0", "-f", str(tmp_path / "logs"), "--seed", "0", "--verbose", "0"]  # fmt: skip
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(argv)
+    assert exit_info.value.code == 2 and not (tmp_path / "ran").exists()
+    assert "agent.zip holds 'extra' as a pickled object" in capsys.readouterr().err

@@ -17,8 +17,11 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, KVWriter, Logger, make_output_format
 
 from sb3_rlad.common.callbacks import OfflineEvalCallback
+from sb3_rlad.common.env_util import UnsafeEnvSpecError
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.safe_load import UnsafeModelFileError
+from sb3_rlad.detectors import DetectorFileError
 from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import ConfigError, dataset_ids, load_yaml, model_kwargs, resolve_hyperparams, save_yaml
@@ -40,6 +43,8 @@ from sb3_rlad.zoo.runs import (
 )
 
 STEP_KEY = "time/total_timesteps"
+# A file refused because loading it would run its code or it is corrupt: the command line names it in one line
+UNTRUSTED_FILE_ERRORS = (UnsafeEnvSpecError, UnsafeModelFileError, DetectorFileError)
 # The arguments that shape evaluations.npz: a run continuing one keeps the values it was written with
 EVALUATION_ARGS = ("eval_freq", "eval_episodes")
 # What loading a truncated or corrupt model zip or detector file raises
