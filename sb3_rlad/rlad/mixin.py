@@ -98,6 +98,7 @@ class RLADMixin(OfflineAlgorithm):
         self.actor_penalty = float(actor_penalty)
         self.target_penalty = float(target_penalty)
         self.target_penalty_clip = float(target_penalty_clip)
+        self.penalty_decay_steps = 0  # set by finetune()
         self.weight_fn = weight_fn
         self.w_max = w_max
         self.calibration = calibration
@@ -134,7 +135,6 @@ class RLADMixin(OfflineAlgorithm):
         super()._setup_model()
         # Multiplies both penalties: 1 offline, decayed by finetune(penalty_decay_steps=...)
         self.penalty_scale = th.ones((), device=self.device)
-        self.penalty_decay_steps = getattr(self, "penalty_decay_steps", 0)
         if self._pending_detector is not None:
             self.set_detector(self._pending_detector)
             self._pending_detector = None
