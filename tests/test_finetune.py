@@ -325,3 +325,13 @@ def test_every_algorithm_is_fine_tuned_or_says_why_not(name: str) -> None:
         return
     model.finetune(8)
     assert model.online_timesteps == 8 and model._n_updates == 13 and model.replay_buffer.online_size == 8
+
+
+def test_offline_learn_after_fine_tuning_is_refused_until_the_dataset_is_set_again() -> None:
+    model = make(OfflineSAC, bandit_dataset(noise=0.5, n=100), batch_size=16)
+    model.finetune(4)
+    with pytest.raises(ValueError, match=r"is being fine-tuned: continue with finetune\(\), or call set_dataset\(\)"):
+        model.learn(4)
+    model.set_dataset(model.dataset)
+    model.learn(4, reset_num_timesteps=False)
+    assert model._n_updates == 8 and not isinstance(model.replay_buffer, MixedReplayBuffer)

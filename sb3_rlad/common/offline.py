@@ -466,6 +466,14 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         :return: The trained model
         """
         self.dataset  # noqa: B018 -- fails early with a clear message when there is no dataset
+        if isinstance(self.replay_buffer, MixedReplayBuffer):
+            raise ValueError(
+                f"This {type(self).__name__} is being fine-tuned: continue with finetune(), or call set_dataset() to "
+                "train offline again (its online transitions are then dropped)"
+            )
+        # The gradient step is collect_rollouts()'s: SB3's loop must add none (fine-tuning sets its own settings)
+        self.learning_starts, self.gradient_steps, self.train_freq = 0, 0, (1, "step")
+        self._convert_train_freq()
         if self.compile_update == "auto":
             self._use_compiled_update(total_timesteps >= COMPILE_MIN_STEPS and self._compile_blocker() is None)
         super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
