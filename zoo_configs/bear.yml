@@ -18,6 +18,9 @@
 # Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset and kernel.
 
 default: &bear-defaults
+  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
+  # environment step from the first step
+  finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
   learning_rate: !!float 3e-4

@@ -19,6 +19,9 @@
 # Adroit entries' Lagrange settings.
 
 default: &cql-defaults
+  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
+  # environment step from the first step
+  finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
   cql_alpha: 10.0

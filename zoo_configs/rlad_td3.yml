@@ -13,6 +13,9 @@
 # One setting for every dataset (no per-dataset search): an entry differs from 'default' only in its dataset.
 
 default: &rlad-td3-defaults
+  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
+  # environment step from the first step; the penalties keep their strength
+  finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1, penalty_decay_steps=0)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
   learning_rate: !!float 3e-4
