@@ -10,6 +10,7 @@ import torch as th
 import yaml
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_rlad import train
 from sb3_rlad.bc import BC
@@ -335,3 +336,13 @@ def test_offline_learn_after_fine_tuning_is_refused_until_the_dataset_is_set_aga
     model.set_dataset(model.dataset)
     model.learn(4, reset_num_timesteps=False)
     assert model._n_updates == 8 and not isinstance(model.replay_buffer, MixedReplayBuffer)
+
+
+def test_a_vectorized_env_collects_into_the_online_buffer() -> None:
+    envs = [CountingEnv(Bandit()) for _ in range(2)]
+    model = make(OfflineSAC, bandit_dataset(noise=0.5, n=100), batch_size=16)
+    model.finetune(8, env=DummyVecEnv([lambda env=env: env for env in envs]))  # type: ignore[misc]
+    assert [env.steps for env in envs] == [4, 4] and model.online_timesteps == 8
+    assert isinstance(model.replay_buffer, MixedReplayBuffer) and model.replay_buffer.online_size == 8
+    with pytest.raises(ValueError, match=r"total_timesteps \(5\) must be a multiple of train_freq \* n_envs \(1 \* 2\)"):
+        model.finetune(5)

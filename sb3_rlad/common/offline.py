@@ -17,8 +17,8 @@ from stable_baselines3.common.type_aliases import (
     RolloutReturn,
     TrainFreq,
 )
-from stable_baselines3.common.utils import get_device, update_learning_rate
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.utils import check_for_correct_spaces, get_device, update_learning_rate
+from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from sb3_rlad.common.env_util import make_env
 from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, unsupported_reason
@@ -525,7 +525,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if self.finetune_blocker is not None:
             raise NotImplementedError(f"{type(self).__name__} cannot be fine-tuned online: {self.finetune_blocker}")
         if env is not None:
-            self.set_env(_dataset_env(self.dataset, env) if isinstance(env, str) else env)
+            self._set_collection_env(_dataset_env(self.dataset, env) if isinstance(env, str) else env)
         self._check_finetune_steps(total_timesteps, train_freq, gradient_steps, learning_starts)
         if not isinstance(self.replay_buffer, MixedReplayBuffer):
             self.replay_buffer = MixedReplayBuffer(self.dataset, buffer_size, offline_fraction, self.n_envs)
@@ -546,6 +546,13 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         OffPolicyAlgorithm.learn(self, total_timesteps, callback, log_interval, tb_log_name, False, progress_bar)
         self.check_divergence()
         return self
+
+    def _set_collection_env(self, env: GymEnv) -> None:
+        """SB3's ``set_env()``, but any number of envs: the offline phase's one env says nothing of how many collect."""
+        vec_env = self._wrap_env(env, self.verbose)
+        check_for_correct_spaces(vec_env, self.observation_space, self.action_space)
+        self._vec_normalize_env = unwrap_vec_normalize(vec_env)
+        self.n_envs, self.env, self._last_obs = vec_env.num_envs, vec_env, None
 
     def _check_finetune_steps(self, total_timesteps: int, train_freq: int, gradient_steps: int, learning_starts: int) -> None:
         for name, value, minimum in (
