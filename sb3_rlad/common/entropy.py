@@ -22,6 +22,17 @@ def current_ent_coef(model: EntropyRegularized) -> th.Tensor:
     return model.ent_coef_tensor if model.log_ent_coef is None else th.exp(model.log_ent_coef.detach())
 
 
+def entropy_coefficient_loss(log_ent_coef: th.Tensor, log_prob: th.Tensor, target_entropy: str | float) -> th.Tensor:
+    """
+    :param log_ent_coef: The learned log entropy coefficient
+    :param log_prob: Log-probabilities of the actions sampled at the batch's observations, shape (batch, 1)
+    :param target_entropy: The target entropy
+    :return: SB3's ``-mean(log_alpha (log_prob + target_entropy))``
+    """
+    # TQC keeps the target entropy as a numpy float32, SAC and CrossQ as a float: the same value.
+    return -(log_ent_coef * (log_prob + float(target_entropy)).detach()).mean()
+
+
 def update_ent_coef(model: EntropyRegularized, log_prob: th.Tensor) -> tuple[th.Tensor, dict[str, th.Tensor]]:
     """
     The hosts' entropy-coefficient step: one optimizer step on
@@ -35,8 +46,7 @@ def update_ent_coef(model: EntropyRegularized, log_prob: th.Tensor) -> tuple[th.
     ent_coef = current_ent_coef(model)
     if model.ent_coef_optimizer is None or model.log_ent_coef is None:
         return ent_coef, {}
-    # TQC keeps the target entropy as a numpy float32, SAC and CrossQ as a float: the same value.
-    ent_coef_loss = -(model.log_ent_coef * (log_prob + float(model.target_entropy)).detach()).mean()
+    ent_coef_loss = entropy_coefficient_loss(model.log_ent_coef, log_prob, model.target_entropy)
     model.ent_coef_optimizer.zero_grad()
     ent_coef_loss.backward()
     model.ent_coef_optimizer.step()
