@@ -44,7 +44,8 @@ DATASETS = "mini-d4rl/hopper/medium-v0,mini-d4rl/halfcheetah/medium-replay-v0,mi
 
 def run_grids(args: argparse.Namespace) -> pd.DataFrame:
     """Run (or complete) the fine-tuned rows and the from-scratch row; :return: their runs, one row per run"""
-    shared = ["--datasets", args.datasets, "--eval-freq", str(args.eval_freq), "--eval-episodes", "10",
+    # Checkpoints every 10k steps: an interrupted run (offline phase and fine-tuning) resumes from the last one
+    shared = ["--datasets", args.datasets, "--eval-freq", str(args.eval_freq), "--eval-episodes", "10", "--save-freq", "10000",
               "--max-workers", str(args.max_workers), "--finetune-steps", str(args.online_steps)]  # fmt: skip
     grids = {
         args.results / "offline_then_online": ["--algos", FINETUNED, "-n", str(args.offline_steps)],
