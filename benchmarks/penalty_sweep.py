@@ -8,8 +8,9 @@ Usage::
         [--datasets mini-d4rl/hopper/medium-v0,mini-d4rl/halfcheetah/medium-replay-v0] [--seeds 0] [-n 30000]
 
 A thin caller of ``python -m sb3_rlad.benchmark`` (one log folder per setting under ``--log-folder``, finished
-runs skipped, interrupted ones resumed), then one table of every setting: ``sweep.csv`` and ``sweep.md`` with the
-last and best normalized scores and each run's final mean Q and entropy coefficient.
+runs skipped, interrupted ones resumed), then one table of every setting run so far (the rows of earlier
+invocations are kept): ``sweep.csv`` and ``sweep.md`` with the last and best normalized scores and each run's final
+mean Q and entropy coefficient.
 """
 
 import argparse
@@ -76,9 +77,12 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
         runs = folder / "benchmark" / "runs.csv"
         if runs.is_file():
             tables.append(pd.read_csv(runs).assign(setting=name))
-    table = pd.concat(tables, ignore_index=True)
     columns = ["setting", "dataset", "seed", "last", "best", "final_mean_q", "final_ent_coef"]
-    write_text(args.log_folder / "sweep.csv", table[columns].to_csv(index=False))
+    # The table keeps the rows of earlier invocations (other settings or datasets); this one's replace theirs
+    earlier = args.log_folder / "sweep.csv"
+    table = pd.concat([*([pd.read_csv(earlier)] if earlier.is_file() else []), *(t[columns] for t in tables)])
+    table = table.drop_duplicates(subset=["setting", "dataset", "seed"], keep="last").reset_index(drop=True)
+    write_text(earlier, table[columns].to_csv(index=False))
     lines = ["| setting | dataset | seed | last | best | final mean Q | final ent_coef |", "|---|---|---|---|---|---|---|"]
     lines += [f"| {row.setting} | {row.dataset} | {row.seed} | {row.last:.1f} | {row.best:.1f} | {row.final_mean_q:.4g} | "
               f"{row.final_ent_coef:.3g} |" for row in table.itertuples()]  # fmt: skip
