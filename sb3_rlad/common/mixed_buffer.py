@@ -79,12 +79,8 @@ class MixedReplayBuffer(ReplayBuffer):
             dtype=np.float32,
         )
         end = self.pos + n_envs
-        if end <= self.buffer_size:
-            self._online[self.pos : end] = th.from_numpy(rows).to(self.device)
-        else:  # wraps around
-            split = self.buffer_size - self.pos
-            self._online[self.pos :] = th.from_numpy(rows[:split]).to(self.device)
-            self._online[: n_envs - split] = th.from_numpy(rows[split:]).to(self.device)
+        positions = th.arange(self.pos, end, device=self.device) % self.buffer_size  # wraps around
+        self._online[positions] = th.from_numpy(rows).to(self.device)
         self.full = self.full or end >= self.buffer_size
         self.pos = end % self.buffer_size
 
@@ -117,6 +113,7 @@ class MixedReplayBuffer(ReplayBuffer):
             "format": FILE_FORMAT,
             "dataset_name": self.dataset.dataset_name,
             "transitions": self._online[: self.online_size].cpu(),
+            "buffer_size": self.buffer_size,
             "pos": self.pos,
             "full": self.full,
             "offline_fraction": self.offline_fraction,
@@ -125,15 +122,12 @@ class MixedReplayBuffer(ReplayBuffer):
             th.save(state, partial)
 
     @classmethod
-    def load(
-        cls, path: str | os.PathLike, dataset: OfflineReplayBuffer, buffer_size: int, n_envs: int = 1
-    ) -> "MixedReplayBuffer":
+    def load(cls, path: str | os.PathLike, dataset: OfflineReplayBuffer, n_envs: int = 1) -> "MixedReplayBuffer":
         """
         :param path: A file written by :meth:`save`
         :param dataset: The dataset it was collected beside (checked by name and layout)
-        :param buffer_size: Capacity of the online part (at least the number of saved transitions)
         :param n_envs: Number of parallel environments adding transitions
-        :return: The buffer, with the saved transitions at their positions
+        :return: The buffer, with its saved capacity and the saved transitions at their positions
         """
         try:
             state = th.load(path, map_location="cpu", weights_only=True)
@@ -143,7 +137,7 @@ class MixedReplayBuffer(ReplayBuffer):
             raise ValueError(f"{path} is not an online-transitions file (no {FILE_FORMAT!r} format entry)")
         if state["dataset_name"] != dataset.dataset_name:
             raise ValueError(f"{path} was collected beside {state['dataset_name']}, not {dataset.dataset_name}")
-        transitions = state["transitions"]
+        transitions, buffer_size = state["transitions"], int(state["buffer_size"])
         if transitions.ndim != 2 or transitions.shape[1] != dataset.row_width or len(transitions) > buffer_size:
             raise ValueError(
                 f"{path}: transitions of shape {tuple(transitions.shape)} do not fit a buffer of {buffer_size} rows "

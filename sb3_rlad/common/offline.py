@@ -125,7 +125,6 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self.compile_update = compile_update
         # The num_timesteps at which fine-tuning began (None: the model has only trained offline)
         self.finetune_start: int | None = None
-        self.finetune_buffer_size = 1_000_000
         self.max_abs_q = max_abs_q
         self.divergence_check_interval = divergence_check_interval
         self.fused_optimizers = fused_optimizers
@@ -529,7 +528,6 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self._check_finetune_steps(total_timesteps, train_freq, gradient_steps, learning_starts)
         if not isinstance(self.replay_buffer, MixedReplayBuffer):
             self.replay_buffer = MixedReplayBuffer(self.dataset, buffer_size, offline_fraction, self.n_envs)
-            self.finetune_buffer_size = buffer_size
         if self.finetune_start is None:
             self.finetune_start = self.num_timesteps
             self.learning_starts = self.num_timesteps + learning_starts
@@ -592,7 +590,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         :param path: The file
         :param truncate_last_traj: Unused (SB3's argument for its optimized buffers)
         """
-        self.replay_buffer = MixedReplayBuffer.load(path, self.dataset, self.finetune_buffer_size, self.n_envs)
+        self.replay_buffer = MixedReplayBuffer.load(path, self.dataset, self.n_envs)
 
     @classmethod
     def load(  # type: ignore[override]
