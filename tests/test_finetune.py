@@ -3,7 +3,6 @@
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
@@ -25,21 +24,9 @@ from sb3_rlad.sac import OfflineSAC
 from sb3_rlad.td3_bc import TD3BC
 from sb3_rlad.zoo.algos import ALGOS
 
-from helpers import Bandit, bandit_dataset, make, small_net
+from helpers import Bandit, StepCounter, bandit_dataset, make, small_net
 
 SLUG = "sb3-rlad-pendulum-random-v0"
-
-
-class CountingEnv(gym.Wrapper):
-    """Counts the environment steps taken."""
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.steps = 0
-
-    def step(self, action: Any) -> Any:
-        self.steps += 1
-        return super().step(action)
 
 
 class TimeLimitedBandit(Bandit):
@@ -113,16 +100,16 @@ def test_bad_buffer_settings_are_refused(kwargs: dict[str, Any], message: str) -
 
 
 def test_finetune_takes_exactly_the_requested_environment_steps() -> None:
-    env = CountingEnv(TimeLimitedBandit())
+    env = StepCounter(TimeLimitedBandit())
     model = make(OfflineSAC, bandit_dataset(noise=0.5, n=200), env=env, batch_size=32)
     model.learn(20)
-    assert env.steps == 0 and model.num_timesteps == 20
+    assert env.n_steps == 0 and model.num_timesteps == 20
     model.finetune(30, learning_starts=10, gradient_steps=2)
-    assert env.steps == 30 and model.online_timesteps == 30 and model.num_timesteps == 50
+    assert env.n_steps == 30 and model.online_timesteps == 30 and model.num_timesteps == 50
     assert model._n_updates == 20 + 2 * 20  # updates once more than learning_starts env steps were collected
     assert model.replay_buffer.online_size == 30
     model.finetune(6, train_freq=3)
-    assert env.steps == 36 and model._n_updates == 60 + 2
+    assert env.n_steps == 36 and model._n_updates == 60 + 2
 
 
 def test_finetune_refuses_step_counts_it_cannot_take_exactly() -> None:
@@ -339,10 +326,10 @@ def test_offline_learn_after_fine_tuning_is_refused_until_the_dataset_is_set_aga
 
 
 def test_a_vectorized_env_collects_into_the_online_buffer() -> None:
-    envs = [CountingEnv(Bandit()) for _ in range(2)]
+    envs = [StepCounter(Bandit()) for _ in range(2)]
     model = make(OfflineSAC, bandit_dataset(noise=0.5, n=100), batch_size=16)
     model.finetune(8, env=DummyVecEnv([lambda env=env: env for env in envs]))  # type: ignore[misc]
-    assert [env.steps for env in envs] == [4, 4] and model.online_timesteps == 8
+    assert [env.n_steps for env in envs] == [4, 4] and model.online_timesteps == 8
     assert isinstance(model.replay_buffer, MixedReplayBuffer) and model.replay_buffer.online_size == 8
     with pytest.raises(ValueError, match=r"total_timesteps \(5\) must be a multiple of train_freq \* n_envs \(1 \* 2\)"):
         model.finetune(5)
