@@ -26,10 +26,16 @@ from sb3_rlad.common.files import write_text
 RESULTS = Path(__file__).parent / "results" / "penalty_sweep"
 # The score is ActionDensity's on atanh(a) unless a setting names another detector; no loss weights
 DENSITY = ["detector:action_density", "detector_kwargs:dict(atanh_actions=True)", "weight_fn:none"]
+# Observations standardized with the dataset's mean and std (TD3+BC's transform)
+NORMALIZED = "dataset_kwargs:dict(normalize_observations=True)"
 SETTINGS: dict[str, tuple[str, list[str]]] = {
     "sac_actor0.1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05"]),
     "sac_actor0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.3", "target_penalty:0", "ent_coef:0.05"]),
     "sac_actor1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05"]),
+    "sac_actor0.1_ent0.05_normalized": (
+        "rlad_sac",
+        [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
+    ),
     "sac_actor0.1_target0.1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.1", "target_penalty:0.1", "ent_coef:0.05"]),
     "sac_actor1_ent_auto": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:auto"]),
     "sac_actor1_target0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0.3", "ent_coef:0.05"]),

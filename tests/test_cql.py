@@ -12,6 +12,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.cql import CQL
+from sb3_rlad.cql.cql import data_log_prob
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.rlad import score_weighting
 from sb3_rlad.rlad_cql import RLADCQL
@@ -104,15 +105,15 @@ def test_behaviour_cloning_warm_start_clones_the_data(bandit: OfflineReplayBuffe
 def test_lagrange_step_moves_alpha_prime_towards_the_threshold_and_is_clipped(bandit: OfflineReplayBuffer) -> None:
     model = make(CQL, bandit, lagrange_threshold=2.0, cql_alpha=5.0)
     assert model.log_alpha_prime.item() == 1.0  # alpha' = e at the start, as CORL
-    alpha_prime, loss = model._lagrange_step(th.tensor(3.0))  # gap above tau: alpha' goes up
-    assert alpha_prime.item() == pytest.approx(math.e) and loss.item() == pytest.approx(-math.e * 5.0 * 1.0)
+    loss = model._lagrange_step(th.tensor(3.0))  # gap above tau: alpha' goes up
+    assert loss.item() == pytest.approx(-math.e * 5.0 * 1.0)
     assert model.log_alpha_prime.item() == pytest.approx(1.0 + 1e-3)  # Adam's first step is the learning rate
     model._lagrange_step(th.tensor(0.0))
     model._lagrange_step(th.tensor(0.0))  # gap below tau: alpha' goes down
     assert model.log_alpha_prime.item() < 1.0 + 1e-3
     with th.no_grad():
         model.log_alpha_prime.fill_(20.0)
-    assert model._lagrange_step(th.tensor(3.0))[0].item() == 1e6
+    assert model._lagrange_step(th.tensor(3.0)).item() == -1e6 * 5.0  # alpha' clipped at 1e6
 
 
 def test_lagrange_variant_follows_the_threshold_in_training(bandit: OfflineReplayBuffer) -> None:
@@ -170,9 +171,9 @@ def test_critic_weights_score_the_bootstrap_pairs(bandit: OfflineReplayBuffer) -
         seen.update(data=data, next_actions=next_actions.clone())
         return target_q_values(data, next_actions, *args)
 
-    def spy_critic(data: ReplayBufferSamples, current: Any, target: th.Tensor, weights: Any) -> Any:
+    def spy_critic(data: ReplayBufferSamples, current: Any, target: th.Tensor, weights: Any, *args: Any) -> Any:
         seen["weights"] = weights
-        return critic_loss(data, current, target, weights)
+        return critic_loss(data, current, target, weights, *args)
 
     model._target_q_values, model._critic_loss = spy_target, spy_critic
     model.learn(1)
@@ -194,7 +195,7 @@ def test_defaults_are_corls(bandit: OfflineReplayBuffer) -> None:
     assert model.critic.optimizer.param_groups[0]["lr"] == 3e-4
     with pytest.raises(TypeError, match="weight_fn"):
         CQL("MlpPolicy", Bandit(), dataset=bandit, device="cpu", weight_fn="inverse")
-    for bad in ({"cql_alpha": -1.0}, {"cql_n_actions": 0}, {"bc_steps": -1}, {"compile_update": True}):
+    for bad in ({"cql_alpha": -1.0}, {"cql_n_actions": 0}, {"bc_steps": -1}):
         with pytest.raises(ValueError, match=f"{next(iter(bad))} must be"):
             CQL("MlpPolicy", Bandit(), dataset=bandit, device="cpu", **bad)
 
@@ -250,3 +251,13 @@ def test_update_statistics_are_logged(bandit: OfflineReplayBuffer, tmp_path: Pat
         assert math.isfinite(values[f"train/{key}"]), key
     assert values["train/alpha_prime"] == pytest.approx(math.e, rel=0.01)  # ten steps of 1e-3 from log alpha' = 1
     assert values["train/cql_gap"] > 0 and (values["train/learning_rate"], values["train/actor_learning_rate"]) == (1e-3, 1e-3)
+
+
+def test_data_log_prob_is_sb3s_log_prob(bandit: OfflineReplayBuffer) -> None:
+    """The warm start's log pi(a|s) of the dataset's actions, endpoints +-1 included, is SB3's distribution's, bit for bit."""
+    model = make(CQL, bandit)
+    observations = th.randn(6, 2, generator=th.Generator().manual_seed(0))
+    actions = th.tensor([[-1.0], [1.0], [0.0], [0.999], [-0.3], [0.7]])
+    mean, log_std, _ = model.actor.get_action_dist_params(observations)
+    expected = model.actor.action_dist.proba_distribution(mean, log_std).log_prob(actions).reshape(-1, 1)
+    assert th.equal(data_log_prob(model.actor, observations, actions), expected)

@@ -10,9 +10,11 @@ from sb3_rlad.bc import BC, GaussianBC
 from sb3_rlad.bear import BEAR
 from sb3_rlad.common import fast_step, offline
 from sb3_rlad.common.fast_step import FunctionalAdam, adam_tensors, adam_update
+from sb3_rlad.cql import CQL
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.iql import IQL
+from sb3_rlad.rlad_cql import RLADCQL
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
 from sb3_rlad.rlad_tqc import RLADTQC
@@ -165,11 +167,17 @@ def test_auto_compiles_long_runs_only(pendulum: OfflineReplayBuffer, svdd: DeepS
         RLADSAC("MlpPolicy", dataset=pendulum, detector=svdd, device="cpu", policy_kwargs=sgd, compile_update=True)
 
 
-@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC, BC, GaussianBC, IQL])
+# CQL's two graphs (behaviour-cloning warm start, then SAC's actor loss) and its eager Lagrange step after them
+CQL_SETTINGS = {"bc_steps": 2, "lagrange_threshold": 1.0, "cql_n_actions": 3}
+
+
+@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC, RLADCQL, BC, GaussianBC, IQL, CQL])
 def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, algo: type) -> None:
-    """TD3's two graphs (with and without the delayed actor update), TQC's, and the baselines', against the eager step."""
-    rlad = algo in (RLADTD3, RLADTQC)
+    """TD3's two graphs (with and without the delayed actor update), TQC's, CQL's and the baselines' against the eager step."""
+    rlad = algo in (RLADTD3, RLADTQC, RLADCQL)
     kwargs: dict[str, Any] = {"detector": svdd, "actor_penalty": 0.5, "target_penalty": 0.5} if rlad else {}
+    if issubclass(algo, CQL):
+        kwargs.update(CQL_SETTINGS)
     net = small_net(n_quantiles=5) if algo is RLADTQC else small_net()
     settings = {"batch_size": 64, "seed": 0, "device": "cpu", "policy_kwargs": net, **kwargs}
     eager = algo("MlpPolicy", dataset=pendulum, compile_update=False, **settings)
@@ -179,6 +187,9 @@ def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineRep
         model.learn(5)
     for (name, ours), theirs in zip(compiled.policy.state_dict().items(), eager.policy.state_dict().values(), strict=True):
         th.testing.assert_close(ours, theirs, msg=name)
+    if issubclass(algo, CQL):
+        assert compiled.log_alpha_prime != 1.0  # the Lagrange steps ran
+        th.testing.assert_close(compiled.log_alpha_prime, eager.log_alpha_prime)
 
 
 def test_algorithms_without_a_compiled_update_refuse_it() -> None:

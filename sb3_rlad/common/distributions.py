@@ -39,6 +39,25 @@ def sample_squashed_gaussian(
     return actions, log_prob
 
 
+def squashed_gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """
+    Log-probability of given actions under tanh(N(mean, std)): the arithmetic of SB3's
+    ``SquashedDiagGaussianDistribution.log_prob(actions)`` (atanh of the actions clipped one float epsilon inside
+    (-1, 1)), bit for bit, without its stateful distribution object (a compiled step keeps no tensors on it).
+
+    :param mean: Gaussian means, shape (batch, action_dim)
+    :param log_std: Gaussian log standard deviations, same shape
+    :param actions: Actions in [-1, 1], same shape
+    :return: The log-probabilities, shape (batch,)
+    """
+    std = log_std.exp()
+    epsilon = th.finfo(actions.dtype).eps
+    clipped = actions.clamp(min=-1.0 + epsilon, max=1.0 - epsilon)
+    gaussian_actions = 0.5 * (clipped.log1p() - (-clipped).log1p())
+    gaussian_log_prob = -((gaussian_actions - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI
+    return gaussian_log_prob.sum(dim=1) - th.log(1 - actions**2 + TANH_LOG_PROB_EPSILON).sum(dim=1)
+
+
 def actor_log_prob(
     actor: SquashedGaussianActor, observations: th.Tensor, noise: th.Tensor | None = None
 ) -> tuple[th.Tensor, th.Tensor]:

@@ -1,6 +1,6 @@
 """The soft actor-critic update (SAC, TQC) on the offline loop, written once for the eager and the compiled step."""
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch as th
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
@@ -10,6 +10,21 @@ from sb3_rlad.common.entropy import current_ent_coef, entropy_coefficient_loss
 from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
+
+
+class UpdateNoise(NamedTuple):
+    """
+    The random numbers of one soft actor-critic update, drawn before it: a compiled update takes them from outside
+    its graph, in the eager step's order, so that both use the same numbers.
+
+    :param actions: The standard normal draws of the policy's actions at s, shape (batch, action_dim)
+    :param next_actions: The same at s'
+    :param critic: The draws of a host's own critic loss (CQL's sampled actions), in the order it uses them
+    """
+
+    actions: th.Tensor
+    next_actions: th.Tensor
+    critic: tuple[th.Tensor, ...] = ()
 
 
 class SoftActorCritic(OfflineAlgorithm):
@@ -42,26 +57,29 @@ class SoftActorCritic(OfflineAlgorithm):
         return [self.actor.optimizer, self.critic.optimizer, self.ent_coef_optimizer]
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
-        optimizers = self._step_optimizers()
-        if self._compiled_update is None:
-            if self.use_sde:
-                self.actor.reset_noise()
-            losses, q_values = self._update(data, None, None, *optimizers)
-        else:
-            # Drawn here in the eager step's order, so that the compiled graph uses the same random numbers
-            noise = th.empty_like(data.actions).normal_()
-            next_noise = th.empty_like(data.actions).normal_()
-            losses, q_values = self._compiled_update(data, noise, next_noise, *optimizers)
+        losses, q_values = self._run_update(data)
         if self._n_updates % self.target_update_interval == 0:
             self.update_targets()
         self._n_updates += 1
         self.record_update(losses, q_values)
 
+    def _run_update(self, data: ReplayBufferSamples) -> tuple[dict[str, th.Tensor], th.Tensor]:
+        """:return: :meth:`_update` of the batch, eager or compiled (then with the random numbers drawn before it)"""
+        optimizers = self._step_optimizers()
+        if self._compiled_update is None:
+            if self.use_sde:
+                self.actor.reset_noise()
+            return self._update(data, None, *optimizers)
+        return self._compiled_update(data, self._draw_noise(data), *optimizers)
+
+    def _draw_noise(self, data: ReplayBufferSamples) -> UpdateNoise:
+        """:return: The random numbers of :meth:`_update`, drawn in the order the eager step draws them"""
+        return UpdateNoise(th.empty_like(data.actions).normal_(), th.empty_like(data.actions).normal_())
+
     def _update(
         self,
         data: ReplayBufferSamples,
-        noise: th.Tensor | None,
-        next_noise: th.Tensor | None,
+        noise: UpdateNoise | None,
         actor_optimizer: StepOptimizer,
         critic_optimizer: StepOptimizer,
         ent_coef_optimizer: StepOptimizer | None,
@@ -70,14 +88,13 @@ class SoftActorCritic(OfflineAlgorithm):
         The entropy-coefficient, critic and actor updates of one batch (SB3's ``SAC.train()`` order).
 
         :param data: The batch
-        :param noise: Standard normal draws of the policy's actions at s (None: drawn here)
-        :param next_noise: The same at s'
+        :param noise: The update's random numbers (:meth:`_draw_noise`); None: each drawn where it is used
         :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
         :param critic_optimizer: The critic's optimizer
         :param ent_coef_optimizer: The entropy coefficient's optimizer; None when the coefficient is fixed
         :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
         """
-        actions_pi, log_prob = actor_log_prob(self.actor, data.observations, noise)
+        actions_pi, log_prob = actor_log_prob(self.actor, data.observations, None if noise is None else noise.actions)
         ent_coef = current_ent_coef(self)
         losses: dict[str, th.Tensor] = {}
         if ent_coef_optimizer is not None:
@@ -87,12 +104,14 @@ class SoftActorCritic(OfflineAlgorithm):
             losses["ent_coef_loss"] = ent_coef_loss.detach()
 
         with th.no_grad():
+            next_noise = None if noise is None else noise.next_actions
             next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
             weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
             target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef, target_penalty)
 
         current_q_values = self.critic(data.observations, data.actions)
-        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights)
+        critic_noise = None if noise is None else noise.critic
+        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights, critic_noise)
         descend(critic_loss, critic_optimizer)
         actor_loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
         descend(actor_loss, actor_optimizer)
@@ -135,6 +154,7 @@ class SoftActorCritic(OfflineAlgorithm):
         current_q_values: Any,
         target_q_values: th.Tensor,
         weights: th.Tensor | None,
+        noise: tuple[th.Tensor, ...] | None,
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """
         :param data: The batch
@@ -142,6 +162,8 @@ class SoftActorCritic(OfflineAlgorithm):
             shape (batch, 1)
         :param target_q_values: The Bellman targets, shape (batch, 1)
         :param weights: Per-sample weights of the squared errors, or None
+        :param noise: The random numbers of a host's own critic loss (``UpdateNoise.critic``; SAC's has none);
+            None: drawn where they are used
         :return: The critic loss ``1/2 sum_j mean_b[w_b (Q_j(s_b, a_b) - y_b)^2]`` and extra statistics to log (none)
         """
         critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)

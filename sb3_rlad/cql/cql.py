@@ -7,9 +7,11 @@ import torch as th
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 
-from sb3_rlad.common.distributions import SquashedGaussianActor, actor_log_prob
+from sb3_rlad.common.distributions import SquashedGaussianActor, actor_log_prob, squashed_gaussian_log_prob
+from sb3_rlad.common.fast_step import FunctionalAdam
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.soft_actor_critic import UpdateNoise
 from sb3_rlad.sac import OfflineSAC
 
 SelfCQL = TypeVar("SelfCQL", bound="CQL")
@@ -26,8 +28,9 @@ def data_log_prob(actor: SquashedGaussianActor, observations: th.Tensor, actions
     :return: log pi(actions|observations), shape (batch, 1)
     """
     mean, log_std, kwargs = actor.get_action_dist_params(observations)
-    distribution = actor.action_dist.proba_distribution(mean, log_std, **kwargs)
-    return distribution.log_prob(actions).reshape(-1, 1)
+    if actor.use_sde:
+        return actor.action_dist.proba_distribution(mean, log_std, **kwargs).log_prob(actions).reshape(-1, 1)
+    return squashed_gaussian_log_prob(mean, log_std, actions).reshape(-1, 1)
 
 
 class CQL(OfflineSAC):
@@ -62,6 +65,9 @@ class CQL(OfflineSAC):
     Observations normalized with the dataset's mean and std, as CORL does, are a dataset transform: a dataset
     given here as Minari id(s) is loaded with ``normalize_observations=True``.
 
+    ``compile_update`` compiles SAC's update with these hooks, the sampled actions' random numbers drawn before it;
+    the Lagrange step (one scalar) follows it eagerly, and the warm start and the rest of the run are one graph each.
+
     :param policy: The policy model to use (MlpPolicy, ...)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param dataset: An ``OfflineReplayBuffer`` (normalized observations: see above) or Minari dataset id(s)
@@ -79,9 +85,6 @@ class CQL(OfflineSAC):
     :param kwargs: SAC's other arguments (ent_coef, target_entropy, target_update_interval, policy_kwargs,
         seed, device, verbose, tensorboard_log, ...) and ``fused_optimizers``
     """
-
-    # The Lagrange step is an optimizer step inside the critic loss, and the sampled actions draw their own noise
-    compilable = False
 
     def __init__(
         self,
@@ -117,6 +120,7 @@ class CQL(OfflineSAC):
         self.actor_learning_rate = actor_learning_rate
         self.log_alpha_prime: th.Tensor | None = None
         self.alpha_prime_optimizer: th.optim.Adam | None = None
+        self._cloning_behaviour = bc_steps > 0
         super().__init__(
             policy,
             env,
@@ -138,6 +142,7 @@ class CQL(OfflineSAC):
             self.alpha_prime_optimizer = th.optim.Adam(
                 [self.log_alpha_prime], lr=self.lr_schedule(1.0), fused=self.fused_optimizers
             )
+            self._alpha_prime_adam = FunctionalAdam(self.alpha_prime_optimizer)
 
     # Learning rates: the critic and alpha' follow learning_rate, the actor and the entropy coefficient actor_learning_rate
 
@@ -154,7 +159,23 @@ class CQL(OfflineSAC):
         self.logger.record("train/actor_learning_rate", actor_learning_rate)
         return dict.fromkeys(self._actor_optimizers(), actor_learning_rate)
 
-    # The gradient step: SAC's, with CQL's target, critic loss and warm start
+    # The gradient step: SAC's, with CQL's target, critic loss and warm start, then the Lagrange step
+
+    def _run_update(self, data: ReplayBufferSamples) -> tuple[dict[str, th.Tensor], th.Tensor]:
+        # A Python flag: a compiled update has one graph for the warm start and one for the rest
+        self._cloning_behaviour = self._n_updates < self.bc_steps
+        losses, q_values = super()._run_update(data)
+        if self.lagrange_threshold is not None:
+            losses["alpha_prime_loss"] = self._lagrange_step(losses["cql_gap"])
+        return losses, q_values
+
+    def _draw_noise(self, data: ReplayBufferSamples) -> UpdateNoise:
+        """:return: SAC's draws, then those of the sampled actions: uniform, the policy's at s, the policy's at s'"""
+        noise = super()._draw_noise(data)
+        batch_size, action_dim = data.actions.shape
+        uniform = th.empty(batch_size, self.cql_n_actions, action_dim, device=self.device).uniform_(-1, 1)
+        policy_noise = [th.empty(batch_size * self.cql_n_actions, action_dim, device=self.device).normal_() for _ in range(2)]
+        return noise._replace(critic=(uniform, *policy_noise))
 
     def _target_q_values(
         self,
@@ -174,34 +195,46 @@ class CQL(OfflineSAC):
         current_q_values: tuple[th.Tensor, ...],
         target_q_values: th.Tensor,
         weights: th.Tensor | None,
+        noise: tuple[th.Tensor, ...] | None,
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """
         The Bellman loss (weighted by ``weights`` if any) plus ``1/2 sum_j coefficient * gap_j``; logs ``cql_gap`` (the gap
-        averaged over the critics) and, with the Lagrange variant, ``alpha_prime`` and ``alpha_prime_loss``.
+        averaged over the critics, detached: the Lagrange step's input) and, with the Lagrange variant, ``alpha_prime``.
         """
-        bellman_loss, logs = super()._critic_loss(data, current_q_values, target_q_values, weights)
-        gaps = self.conservative_gaps(data, current_q_values)
-        logs["cql_gap"] = gaps.mean()
+        bellman_loss, logs = super()._critic_loss(data, current_q_values, target_q_values, weights, noise)
+        gaps = self.conservative_gaps(data, current_q_values, noise)
+        logs["cql_gap"] = gaps.detach().mean()
         coefficient: float | th.Tensor = self.cql_alpha
-        if self.lagrange_threshold is not None:
-            alpha_prime, logs["alpha_prime_loss"] = self._lagrange_step(gaps.detach().mean())
+        if self.log_alpha_prime is not None:
+            alpha_prime = self.log_alpha_prime.detach().exp().clamp(0.0, MAX_ALPHA_PRIME)
             coefficient = self.cql_alpha * alpha_prime
             logs["alpha_prime"] = alpha_prime
         return bellman_loss + 0.5 * coefficient * gaps.sum(), logs
 
-    def conservative_gaps(self, data: ReplayBufferSamples, current_q_values: tuple[th.Tensor, ...]) -> th.Tensor:
+    def conservative_gaps(
+        self, data: ReplayBufferSamples, current_q_values: tuple[th.Tensor, ...], noise: tuple[th.Tensor, ...] | None = None
+    ) -> th.Tensor:
         """
         :param data: The batch
         :param current_q_values: Every critic's Q(s, a) of the batch, each of shape (batch, 1)
+        :param noise: The sampled actions' random numbers (:meth:`_draw_noise`); None: drawn here
         :return: Per critic j, ``mean_b[logsumexp_k(Q_j(s_b, a_k) - log mu(a_k)) - Q_j(s_b, a_b)]`` over the
             sampled actions a_k (uniform, pi(s_b), pi(s'_b)), shape (n_critics,)
         """
         n_actions = self.cql_n_actions
         batch_size, action_dim = data.actions.shape
         with th.no_grad():
-            uniform_actions = th.empty(batch_size, n_actions, action_dim, device=self.device).uniform_(-1, 1)
-            current_actions, current_log_prob = actor_log_prob(self.actor, data.observations.repeat_interleave(n_actions, 0))
-            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations.repeat_interleave(n_actions, 0))
+            if noise is None:
+                uniform_actions = th.empty(batch_size, n_actions, action_dim, device=self.device).uniform_(-1, 1)
+                current_noise = next_noise = None
+            else:
+                uniform_actions, current_noise, next_noise = noise
+            current_actions, current_log_prob = actor_log_prob(
+                self.actor, data.observations.repeat_interleave(n_actions, 0), current_noise
+            )
+            next_actions, next_log_prob = actor_log_prob(
+                self.actor, data.next_observations.repeat_interleave(n_actions, 0), next_noise
+            )
         actions = th.cat(
             [uniform_actions, current_actions.view(batch_size, n_actions, -1), next_actions.view(batch_size, n_actions, -1)],
             dim=1,
@@ -220,21 +253,18 @@ class CQL(OfflineSAC):
         data_q = th.cat(current_q_values, dim=1).T  # (n_critics, batch)
         return (th.logsumexp(sampled_q - log_density, dim=2) - data_q).mean(dim=1)
 
-    def _lagrange_step(self, gap: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    def _lagrange_step(self, gap: th.Tensor) -> th.Tensor:
         """
-        One Adam step of log alpha' on ``-alpha' alpha_cql (gap - tau)``.
+        One Adam step of log alpha' on ``-alpha' alpha_cql (gap - tau)``, after the update that used alpha'.
 
         :param gap: The detached gap of this batch, averaged over the critics
-        :return: alpha' before the step (detached) and its loss
+        :return: The detached loss
         """
-        assert self.log_alpha_prime is not None and self.alpha_prime_optimizer is not None
-        assert self.lagrange_threshold is not None
+        assert self.log_alpha_prime is not None and self.lagrange_threshold is not None
         alpha_prime = self.log_alpha_prime.exp().clamp(0.0, MAX_ALPHA_PRIME)
         alpha_prime_loss = -alpha_prime * self.cql_alpha * (gap - self.lagrange_threshold)
-        self.alpha_prime_optimizer.zero_grad()
-        alpha_prime_loss.backward()
-        self.alpha_prime_optimizer.step()
-        return alpha_prime.detach(), alpha_prime_loss
+        self._alpha_prime_adam.descend(alpha_prime_loss)
+        return alpha_prime_loss.detach()
 
     def _actor_loss(
         self,
@@ -245,7 +275,7 @@ class CQL(OfflineSAC):
         weights: th.Tensor | None,
     ) -> th.Tensor:
         """SAC's actor loss, or behaviour cloning during the first ``bc_steps`` updates."""
-        if self._n_updates >= self.bc_steps:
+        if not self._cloning_behaviour:
             return super()._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
         log_prob_data = data_log_prob(self.actor, data.observations, data.actions)
         return (ent_coef * log_prob - log_prob_data).mean()
@@ -259,7 +289,8 @@ class CQL(OfflineSAC):
         return [*state_dicts, "alpha_prime_optimizer"], [*variables, "log_alpha_prime"]
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor_lr_schedule", "log_alpha_prime", "alpha_prime_optimizer"]
+        return [*super()._excluded_save_params(), "actor_lr_schedule", "log_alpha_prime", "alpha_prime_optimizer",
+                "_alpha_prime_adam"]  # fmt: skip
 
     def learn(
         self: SelfCQL,

@@ -79,6 +79,7 @@ class OfflineTQC(SoftActorCritic, TQC):
         current_q_values: th.Tensor,
         target_q_values: th.Tensor,
         weights: th.Tensor | None,
+        noise: tuple[th.Tensor, ...] | None,
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """:return: Each sample's quantile Huber loss, averaged with the per-sample weights if any; no extra logs"""
         return weighted_mean(quantile_huber_losses(current_q_values, target_q_values), weights), {}
