@@ -14,7 +14,9 @@ from sb3_rlad.cql import CQL
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.iql import IQL
+from sb3_rlad.rlad_bear import RLADBEAR
 from sb3_rlad.rlad_cql import RLADCQL
+from sb3_rlad.rlad_crossq import RLADCrossQ
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
 from sb3_rlad.rlad_tqc import RLADTQC
@@ -169,15 +171,19 @@ def test_auto_compiles_long_runs_only(pendulum: OfflineReplayBuffer, svdd: DeepS
 
 # CQL's two graphs (behaviour-cloning warm start, then SAC's actor loss) and its eager Lagrange step after them
 CQL_SETTINGS = {"bc_steps": 2, "lagrange_threshold": 1.0, "cql_n_actions": 3}
+# BEAR's two graphs (the MMD-only warm start, then the whole actor loss), with a learned entropy coefficient
+BEAR_SETTINGS = {"warmup_steps": 2, "ent_coef": "auto", "n_target_samples": 3, "n_mmd_samples": 2}
 
 
-@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC, RLADCQL, BC, GaussianBC, IQL, CQL])
+@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC, RLADCQL, RLADBEAR, BC, GaussianBC, IQL, CQL, BEAR])
 def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, algo: type) -> None:
     """TD3's two graphs (with and without the delayed actor update), TQC's, CQL's and the baselines' against the eager step."""
-    rlad = algo in (RLADTD3, RLADTQC, RLADCQL)
+    rlad = algo in (RLADTD3, RLADTQC, RLADCQL, RLADBEAR)
     kwargs: dict[str, Any] = {"detector": svdd, "actor_penalty": 0.5, "target_penalty": 0.5} if rlad else {}
     if issubclass(algo, CQL):
         kwargs.update(CQL_SETTINGS)
+    if issubclass(algo, BEAR):
+        kwargs.update(BEAR_SETTINGS)
     net = small_net(n_quantiles=5) if algo is RLADTQC else small_net()
     settings = {"batch_size": 64, "seed": 0, "device": "cpu", "policy_kwargs": net, **kwargs}
     eager = algo("MlpPolicy", dataset=pendulum, compile_update=False, **settings)
@@ -190,10 +196,15 @@ def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineRep
     if issubclass(algo, CQL):
         assert compiled.log_alpha_prime != 1.0  # the Lagrange steps ran
         th.testing.assert_close(compiled.log_alpha_prime, eager.log_alpha_prime)
+    if issubclass(algo, BEAR):
+        assert compiled.log_lagrange != 0.0  # the Lagrange steps ran
+        th.testing.assert_close(compiled.log_lagrange, eager.log_lagrange)
+        th.testing.assert_close(compiled.log_ent_coef, eager.log_ent_coef)
 
 
 def test_algorithms_without_a_compiled_update_refuse_it() -> None:
-    with pytest.raises(ValueError, match="BEAR has no compiled update: compile_update must be False or 'auto'"):
-        BEAR("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", compile_update=True)
+    dataset = bandit_dataset(noise=0.5, n=100)
+    with pytest.raises(ValueError, match="RLADCrossQ has no compiled update: compile_update must be False or 'auto'"):
+        RLADCrossQ("MlpPolicy", Bandit(), dataset=dataset, weight_fn="none", device="cpu", compile_update=True)
     with pytest.raises(ValueError, match="compile_update must be True, False or 'auto', got 'yes'"):
-        BEAR("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", compile_update="yes")
+        BEAR("MlpPolicy", Bandit(), dataset=dataset, device="cpu", compile_update="yes")

@@ -1,7 +1,7 @@
 """BEAR (Kumar et al. 2019) on SAC's networks."""
 
 import math
-from typing import Any, ClassVar, Literal, TypeVar
+from typing import Any, ClassVar, Literal, NamedTuple, TypeVar
 
 import torch as th
 from stable_baselines3 import SAC
@@ -10,8 +10,9 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.bear.policies import BEARPolicy, BehaviourVAE, MlpPolicy
 from sb3_rlad.common.distributions import actor_log_prob, sample_squashed_gaussian
-from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.losses import frozen, weighted_ensemble_mse
+from sb3_rlad.common.entropy import current_ent_coef, entropy_coefficient_loss
+from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
 
 MMDKernel = Literal["laplacian", "gaussian"]
@@ -39,6 +40,20 @@ def mmd(samples_x: th.Tensor, samples_y: th.Tensor, kernel: MMDKernel = "laplaci
 
     squared = mean_kernel(samples_x, samples_x) + mean_kernel(samples_y, samples_y) - 2.0 * mean_kernel(samples_x, samples_y)
     return (squared + 1e-6).sqrt()
+
+
+class BEARNoise(NamedTuple):
+    """
+    The random numbers of one BEAR update, drawn before it (a compiled update takes them from outside its graph, in
+    the eager step's order): the VAE's reparametrization, the sampled next actions, the MMD's policy and behaviour
+    samples, and the policy's actions of the actor loss (None while warming up, when the eager step draws none).
+    """
+
+    vae: th.Tensor
+    next_actions: th.Tensor
+    mmd_policy: th.Tensor
+    mmd_behaviour: th.Tensor
+    actions: th.Tensor | None
 
 
 class BEAR(OfflineAlgorithm, SAC):
@@ -101,6 +116,7 @@ class BEAR(OfflineAlgorithm, SAC):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    compilable = True
     policy: BEARPolicy
     vae: BehaviourVAE
 
@@ -161,19 +177,26 @@ class BEAR(OfflineAlgorithm, SAC):
         )
 
     def _setup_model(self) -> None:
-        super()._setup_model()
+        # Before the networks' set-up, which fuses and steps every optimizer of the update
         self.log_lagrange = th.tensor(math.log(self.lagrange_init), device=self.device, requires_grad=True)
         self.lagrange_optimizer = th.optim.Adam([self.log_lagrange], lr=self.lagrange_learning_rate)
-        if self.fused_optimizers:
-            self._fuse_optimizers()  # again, now that the multiplier's optimizer exists
+        super()._setup_model()
 
     def _create_aliases(self) -> None:
         super()._create_aliases()
         self.vae = self.policy.vae
 
     def _optimizers(self) -> list[th.optim.Optimizer]:
-        lagrange = getattr(self, "lagrange_optimizer", None)  # created after the networks' (see _setup_model)
-        return [*super()._optimizers(), self.vae.optimizer, *([] if lagrange is None else [lagrange])]
+        return [*super()._optimizers(), self.vae.optimizer, self.lagrange_optimizer]
+
+    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
+        return [
+            self.vae.optimizer,
+            self.critic.optimizer,
+            self.actor.optimizer,
+            self.ent_coef_optimizer,
+            self.lagrange_optimizer,
+        ]
 
     def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
         """``learning_rate`` drives the critic and the entropy coefficient as in SAC; the others keep their constants."""
@@ -190,35 +213,85 @@ class BEAR(OfflineAlgorithm, SAC):
     # The update
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
-        vae_loss = self.vae.loss(data.observations, data.actions, self.vae_kl_weight)
-        self.vae.optimizer.zero_grad()
-        vae_loss.backward()
-        self.vae.optimizer.step()
+        warming_up = self._n_updates < self.warmup_steps
+        optimizers = self._step_optimizers()
+        if self._compiled_update is None:
+            losses, q_values = self._update(data, None, warming_up, *optimizers)
+        else:
+            losses, q_values = self._compiled_update(data, self._draw_noise(data, warming_up), warming_up, *optimizers)
+        if self._n_updates % self.target_update_interval == 0:
+            self.update_targets()
+        self._n_updates += 1
+        self.record_update(losses, q_values)
+
+    def _draw_noise(self, data: ReplayBufferSamples, warming_up: bool) -> BEARNoise:
+        """:return: The random numbers of :meth:`_update`, drawn in the order the eager step draws them"""
+        (batch_size, action_dim), latent_dim = data.actions.shape, self.vae.latent_dim
+
+        def normal(*shape: int) -> th.Tensor:
+            return th.empty(*shape, device=self.device).normal_()
+
+        return BEARNoise(
+            vae=normal(batch_size, latent_dim),
+            next_actions=normal(batch_size * self.n_target_samples, action_dim),
+            mmd_policy=normal(batch_size, self.n_mmd_samples, action_dim),
+            mmd_behaviour=normal(batch_size, self.n_mmd_samples, latent_dim),
+            actions=None if warming_up else normal(batch_size, action_dim),
+        )
+
+    def _update(
+        self,
+        data: ReplayBufferSamples,
+        noise: BEARNoise | None,
+        warming_up: bool,
+        vae_optimizer: StepOptimizer,
+        critic_optimizer: StepOptimizer,
+        actor_optimizer: StepOptimizer,
+        ent_coef_optimizer: StepOptimizer | None,
+        lagrange_optimizer: StepOptimizer,
+    ) -> tuple[dict[str, th.Tensor], th.Tensor]:
+        """
+        Steps 1-5 of one batch (the class docstring).
+
+        :param data: The batch
+        :param noise: The update's random numbers (:meth:`_draw_noise`); None: each drawn where it is used
+        :param warming_up: Whether the actor minimizes the MMD term only (the first ``warmup_steps`` updates)
+        :param vae_optimizer: The behaviour VAE's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
+        :param critic_optimizer: The critic's optimizer
+        :param actor_optimizer: The actor's optimizer
+        :param ent_coef_optimizer: The entropy coefficient's optimizer; None when the coefficient is fixed
+        :param lagrange_optimizer: The Lagrange multiplier's optimizer
+        :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
+        """
+        vae_loss = self.vae.loss(data.observations, data.actions, self.vae_kl_weight, None if noise is None else noise.vae)
+        descend(vae_loss, vae_optimizer)
 
         with th.no_grad():
-            target_q_values, next_actions = self._target(data)
+            target_q_values, next_actions = self._target(data, None if noise is None else noise.next_actions)
             weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
             if target_penalty is not None:
                 # The penalty of the value at a'*, inside the discount: y = r + gamma (1 - d) (v(s', a'*) - penalty)
                 target_q_values = target_q_values - (1 - data.dones) * self.gamma * target_penalty
         current_q_values = self.critic(data.observations, data.actions)
         critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, weights)
-        self.critic.optimizer.zero_grad()
-        critic_loss.backward()
-        self.critic.optimizer.step()
+        descend(critic_loss, critic_optimizer)
 
-        losses = self._actor_and_lagrange_step(data, weights)
-        if self._n_updates % self.target_update_interval == 0:
-            self.update_targets()
-        self._n_updates += 1
-        losses.update(vae_loss=vae_loss, critic_loss=critic_loss)
-        self.record_update(losses, th.cat(current_q_values, dim=1))
+        losses = self._actor_and_lagrange_step(
+            data, weights, noise, warming_up, actor_optimizer, ent_coef_optimizer, lagrange_optimizer
+        )
+        losses.update(vae_loss=vae_loss.detach(), critic_loss=critic_loss.detach())
+        return losses, th.cat(current_q_values, dim=1).detach()
 
-    def _target(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor]:
-        """:return: The critic's target y, shape (batch, 1), and the next action ``a'*`` it bootstraps from"""
+    def _target(self, data: ReplayBufferSamples, noise: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor]:
+        """
+        :param data: The batch
+        :param noise: The standard normal draws of the sampled next actions, shape (batch * n_target_samples,
+            action_dim); None: drawn here
+        :return: The critic's target y, shape (batch, 1), and the next action ``a'*`` it bootstraps from
+        """
         batch_size, n_samples = data.next_observations.shape[0], self.n_target_samples
         next_observations = data.next_observations.repeat_interleave(n_samples, dim=0)
-        next_actions, next_log_prob = actor_log_prob(self.actor, next_observations)
+        next_actions, next_log_prob = actor_log_prob(self.actor, next_observations, noise)
         next_q_values = th.cat(self.critic_target(next_observations, next_actions), dim=1)
         lmbda = self.ensemble_lambda
         values = lmbda * next_q_values.min(dim=1).values + (1 - lmbda) * next_q_values.max(dim=1).values
@@ -229,38 +302,54 @@ class BEAR(OfflineAlgorithm, SAC):
         target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_value
         return target_q_values, next_actions.view(batch_size, n_samples, -1)[rows, best]
 
-    def _actor_and_lagrange_step(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> dict[str, th.Tensor]:
+    def _actor_and_lagrange_step(
+        self,
+        data: ReplayBufferSamples,
+        weights: th.Tensor | None,
+        noise: BEARNoise | None,
+        warming_up: bool,
+        actor_optimizer: StepOptimizer,
+        ent_coef_optimizer: StepOptimizer | None,
+        lagrange_optimizer: StepOptimizer,
+    ) -> dict[str, th.Tensor]:
         """The actor's step (MMD term only while warming up) and the Lagrange multiplier's; return their losses."""
         observations = data.observations
         mean, log_std, _ = self.actor.get_action_dist_params(observations)
-        policy_samples = mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * th.randn(
-            mean.shape[0], self.n_mmd_samples, mean.shape[1], device=mean.device
+        mmd_noise = (
+            th.randn(mean.shape[0], self.n_mmd_samples, mean.shape[1], device=mean.device)
+            if noise is None
+            else noise.mmd_policy
         )
+        policy_samples = mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * mmd_noise
         with th.no_grad():
-            behaviour_samples = self.vae.sample_raw(observations, self.n_mmd_samples)
+            behaviour_samples = self.vae.sample_raw(
+                observations, self.n_mmd_samples, None if noise is None else noise.mmd_behaviour
+            )
         distance = mmd(policy_samples, behaviour_samples, self.mmd_kernel, self.mmd_sigma)
         lagrange = self.log_lagrange.detach().exp()
         actor_loss = (lagrange * (distance - self.mmd_threshold)).mean()
         losses: dict[str, th.Tensor] = {}
-        with frozen(self.critic):
-            if self._n_updates >= self.warmup_steps:
-                actions_pi, log_prob = sample_squashed_gaussian(mean, log_std)
-                ent_coef, losses = update_ent_coef(self, log_prob.reshape(-1, 1))
-                min_qf_pi = th.cat(self.critic(observations, actions_pi), dim=1).min(dim=1, keepdim=True).values
-                objective = ent_coef * log_prob.reshape(-1, 1) - min_qf_pi
-                actor_loss = actor_loss + self.actor_objective(objective, min_qf_pi, observations, actions_pi, weights)
-                losses["ent_coef"] = ent_coef.mean()
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-        self.actor.optimizer.step()
+        if not warming_up:
+            actions_pi, log_prob = sample_squashed_gaussian(mean, log_std, None if noise is None else noise.actions)
+            log_prob = log_prob.reshape(-1, 1)
+            ent_coef = current_ent_coef(self)
+            if ent_coef_optimizer is not None:
+                assert self.log_ent_coef is not None
+                ent_coef_loss = entropy_coefficient_loss(self.log_ent_coef, log_prob, self.target_entropy)
+                descend(ent_coef_loss, ent_coef_optimizer)
+                losses["ent_coef_loss"] = ent_coef_loss.detach()
+            min_qf_pi = th.cat(self.critic(observations, actions_pi), dim=1).min(dim=1, keepdim=True).values
+            objective = ent_coef * log_prob - min_qf_pi
+            actor_loss = actor_loss + self.actor_objective(objective, min_qf_pi, observations, actions_pi, weights)
+            losses["ent_coef"] = ent_coef.mean()
+        descend(actor_loss, actor_optimizer)
 
         lagrange_loss = -(self.log_lagrange.exp() * (distance.detach() - self.mmd_threshold)).mean()
-        self.lagrange_optimizer.zero_grad()
-        lagrange_loss.backward()
-        self.lagrange_optimizer.step()
+        descend(lagrange_loss, lagrange_optimizer)
         with th.no_grad():
             self.log_lagrange.clamp_(*self.log_lagrange_bounds)
-        losses.update(actor_loss=actor_loss, mmd=distance.mean(), lagrange=lagrange, lagrange_loss=lagrange_loss)
+        losses.update(actor_loss=actor_loss.detach(), mmd=distance.detach().mean(), lagrange=lagrange,
+                      lagrange_loss=lagrange_loss.detach())  # fmt: skip
         return losses
 
     def learn(

@@ -47,28 +47,31 @@ class BehaviourVAE(nn.Module):
         """
         return self.decoder(th.cat([observations, latent], dim=-1))
 
-    def sample_raw(self, observations: th.Tensor, n_samples: int) -> th.Tensor:
+    def sample_raw(self, observations: th.Tensor, n_samples: int, noise: th.Tensor | None = None) -> th.Tensor:
         """
         :param observations: Shape (batch, obs_dim)
         :param n_samples: Actions to draw per observation
+        :param noise: The standard normal draws of z, shape (batch, n_samples, latent_dim); None: drawn here
         :return: Pre-tanh behaviour actions of shape (batch, n_samples, action_dim), from z ~ N(0, I) clipped to
             +-0.5 as in the references
         """
         observations = observations.flatten(1).unsqueeze(1).expand(-1, n_samples, -1)
-        latent = th.randn(*observations.shape[:2], self.latent_dim, device=observations.device)
-        return self.decode_raw(observations, latent.clamp(-LATENT_CLIP, LATENT_CLIP))
+        if noise is None:
+            noise = th.randn(*observations.shape[:2], self.latent_dim, device=observations.device)
+        return self.decode_raw(observations, noise.clamp(-LATENT_CLIP, LATENT_CLIP))
 
-    def loss(self, observations: th.Tensor, actions: th.Tensor, kl_weight: float) -> th.Tensor:
+    def loss(self, observations: th.Tensor, actions: th.Tensor, kl_weight: float, noise: th.Tensor | None = None) -> th.Tensor:
         """
         :param observations: Shape (batch, obs_dim)
         :param actions: The dataset's actions, shape (batch, action_dim)
         :param kl_weight: Weight of the KL term
+        :param noise: The standard normal draws of the reparametrized latent, shape (batch, latent_dim); None: drawn here
         :return: The VAE loss of the batch
         """
         observations = observations.flatten(1)
         mean, log_std = self.encoder(th.cat([observations, actions], dim=1)).chunk(2, dim=1)
         log_std = log_std.clamp(*LOG_STD_RANGE)
-        latent = mean + log_std.exp() * th.randn_like(mean)
+        latent = mean + log_std.exp() * (th.randn_like(mean) if noise is None else noise)
         reconstruction = th.tanh(self.decode_raw(observations, latent))
         kl = 0.5 * (mean**2 + (2 * log_std).exp() - 2 * log_std - 1).mean()
         return F.mse_loss(reconstruction, actions) + kl_weight * kl

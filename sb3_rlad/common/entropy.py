@@ -31,23 +31,3 @@ def entropy_coefficient_loss(log_ent_coef: th.Tensor, log_prob: th.Tensor, targe
     """
     # TQC keeps the target entropy as a numpy float32, SAC and CrossQ as a float: the same value.
     return -(log_ent_coef * (log_prob + float(target_entropy)).detach()).mean()
-
-
-def update_ent_coef(model: EntropyRegularized, log_prob: th.Tensor) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-    """
-    The hosts' entropy-coefficient step: one optimizer step on
-    ``-mean(log_alpha (log_prob + target_entropy))`` when the coefficient is learned.
-
-    :param model: A SAC, TQC or CrossQ model
-    :param log_prob: Log-probabilities of the actions sampled at the batch's observations, shape (batch, 1)
-    :return: The coefficient of this update (the one before the step, detached) and the
-        ``ent_coef_loss`` if the coefficient is learned
-    """
-    ent_coef = current_ent_coef(model)
-    if model.ent_coef_optimizer is None or model.log_ent_coef is None:
-        return ent_coef, {}
-    ent_coef_loss = entropy_coefficient_loss(model.log_ent_coef, log_prob, model.target_entropy)
-    model.ent_coef_optimizer.zero_grad()
-    ent_coef_loss.backward()
-    model.ent_coef_optimizer.step()
-    return ent_coef, {"ent_coef_loss": ent_coef_loss}

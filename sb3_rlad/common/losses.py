@@ -1,26 +1,9 @@
-"""Per-sample weighted losses, and freezing a network for the loss of another."""
+"""Per-sample weighted losses."""
 
-from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterable
 
 import torch as th
 import torch.nn.functional as F
-from torch import nn
-
-
-@contextmanager
-def frozen(module: nn.Module) -> Iterator[None]:
-    """
-    Compute no weight gradients for ``module`` inside the block; gradients still flow through its inputs
-    (the actor loss needs the critic's input gradients only).
-
-    :param module: The network to freeze
-    """
-    module.requires_grad_(False)
-    try:
-        yield
-    finally:
-        module.requires_grad_(True)
 
 
 def weighted_mse(prediction: th.Tensor, target: th.Tensor, weights: th.Tensor | None) -> th.Tensor:

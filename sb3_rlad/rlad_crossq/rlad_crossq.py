@@ -7,8 +7,9 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.distributions import actor_log_prob
-from sb3_rlad.common.entropy import current_ent_coef, update_ent_coef
-from sb3_rlad.common.losses import frozen, weighted_ensemble_mse
+from sb3_rlad.common.entropy import current_ent_coef, entropy_coefficient_loss
+from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.rlad import RLADMixin
 
@@ -48,14 +49,42 @@ class RLADCrossQ(RLADMixin, CrossQ):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
 
+    # sb3-contrib's BatchRenorm branches on its step count, a host value one graph cannot hold: eager only
+    compilable = False
+
     def _make_target_updaters(self) -> list[TargetUpdater]:
         return []  # CrossQ has no target network
+
+    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
+        return [self.actor.optimizer, self.critic.optimizer, self.ent_coef_optimizer]
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         # CrossQ counts the update first: the delayed updates happen when the count is a multiple of policy_delay.
         self._n_updates += 1
         if self.use_sde:
             self.actor.reset_noise()
+        losses, q_values = self._update(data, self._n_updates % self.policy_delay == 0, *self._step_optimizers())
+        self.record_update(losses, q_values)
+
+    def _update(
+        self,
+        data: ReplayBufferSamples,
+        update_actor: bool,
+        actor_optimizer: StepOptimizer,
+        critic_optimizer: StepOptimizer,
+        ent_coef_optimizer: StepOptimizer | None,
+    ) -> tuple[dict[str, th.Tensor], th.Tensor]:
+        """
+        The critic update of one batch and, every ``policy_delay`` updates, the entropy coefficient's and the
+        actor's (sb3-contrib's ``CrossQ.train()``).
+
+        :param data: The batch
+        :param update_actor: Whether this update includes the delayed updates
+        :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
+        :param critic_optimizer: The critic's optimizer
+        :param ent_coef_optimizer: The entropy coefficient's optimizer; None when the coefficient is fixed
+        :return: The detached losses and the critic's Q-values of the batch, shape (n_critics, batch, 1)
+        """
         # The coefficient of the whole update, before a delayed step changes it
         ent_coef = current_ent_coef(self)
         with th.no_grad():
@@ -83,30 +112,25 @@ class RLADCrossQ(RLADMixin, CrossQ):
             target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_q_values
 
         critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)
-        self.critic.optimizer.zero_grad()
-        critic_loss.backward()
-        self.critic.optimizer.step()
+        descend(critic_loss, critic_optimizer)
+        losses = {"critic_loss": critic_loss.detach(), "ent_coef": ent_coef.mean()}
+        if not update_actor:
+            return losses, current_q_values.detach()
 
-        losses = {"critic_loss": critic_loss, "ent_coef": ent_coef.mean()}
-        if self._n_updates % self.policy_delay == 0:
-            losses.update(self._actor_step(data.observations, ent_coef, weights))
-        self.record_update(losses, current_q_values)
-
-    def _actor_step(self, observations: th.Tensor, ent_coef: th.Tensor, weights: th.Tensor | None) -> dict[str, th.Tensor]:
-        """The delayed entropy-coefficient and actor updates; return their losses."""
         self.actor.set_bn_training_mode(True)
-        actions_pi, log_prob = actor_log_prob(self.actor, observations)
+        actions_pi, log_prob = actor_log_prob(self.actor, data.observations)
         self.actor.set_bn_training_mode(False)
-        _, losses = update_ent_coef(self, log_prob)
-
+        if ent_coef_optimizer is not None:
+            assert self.log_ent_coef is not None
+            ent_coef_loss = entropy_coefficient_loss(self.log_ent_coef, log_prob, self.target_entropy)
+            descend(ent_coef_loss, ent_coef_optimizer)
+            losses["ent_coef_loss"] = ent_coef_loss.detach()
         self.critic.set_bn_training_mode(False)
-        with frozen(self.critic):
-            min_qf_pi, _ = th.min(th.cat(self.critic(observations, actions_pi), dim=1), dim=1, keepdim=True)
-            actor_loss = self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, observations, actions_pi, weights)
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-        self.actor.optimizer.step()
-        return {**losses, "actor_loss": actor_loss}
+        min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
+        actor_loss = self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
+        descend(actor_loss, actor_optimizer)
+        losses["actor_loss"] = actor_loss.detach()
+        return losses, current_q_values.detach()
 
     def learn(
         self: SelfRLADCrossQ,
