@@ -264,6 +264,13 @@ def _trained_agent_config(args: argparse.Namespace, hyperparams: dict[str, Any],
     return {**config, "n_timesteps": done + more, "seed": hyperparams["seed"], **finetuning}
 
 
+def _trained_agent_dataset(args: argparse.Namespace) -> dict[str, Any]:
+    """:return: The dataset and its transforms from a continued agent's own run config (none: the zoo entry's)"""
+    agent_config = Path(args.trained_agent).parent / CONFIG_FILE
+    config = load_yaml(agent_config) if agent_config.is_file() else {}
+    return {key: config[key] for key in ("dataset", "dataset_kwargs") if key in config}
+
+
 def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
     """
     Train (or resume) one run and move its folder to its final name.
@@ -273,6 +280,8 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
     :return: The finished run folder
     """
     hyperparams = run_hyperparams(args)
+    if args.trained_agent:
+        hyperparams.update(_trained_agent_dataset(args))
     # Loaded first: a missing dataset must not leave a run folder behind.
     buffer = OfflineReplayBuffer.from_minari(
         dataset_ids(hyperparams), args.device, trust_env_spec=args.trust_files, **hyperparams["dataset_kwargs"]
