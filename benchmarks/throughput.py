@@ -34,10 +34,13 @@ from sb3_rlad import (
     BEAR,
     CQL,
     IQL,
+    RLADBEAR,
+    RLADCQL,
     RLADSAC,
     RLADTD3,
     RLADTQC,
     TD3BC,
+    GaussianBC,
     OfflineReplayBuffer,
     OfflineSAC,
     OfflineTD3,
@@ -106,9 +109,12 @@ def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[
         "RLADTQC action_density penalties": (RLADTQC, {**penalties, "policy_kwargs": {**POLICY_KWARGS, "n_quantiles": 25}}),
         "RLADCrossQ deep_svdd": (RLADCrossQ, {"detector": svdd, "policy_kwargs": {}}),
         "BC": (BC, {}),
+        "GaussianBC": (GaussianBC, {}),
         "IQL": (IQL, {}),
         "CQL": (CQL, {}),
+        "RLADCQL action_density penalties": (RLADCQL, penalties),
         "BEAR": (BEAR, {"warmup_steps": 0}),
+        "RLADBEAR action_density penalties": (RLADBEAR, {**penalties, "warmup_steps": 0}),
     }
     for label, (algo, kwargs) in settings.items():
         for compiled in (False, True) if algo.compilable else (False,):
