@@ -290,7 +290,7 @@ class CQL(OfflineSAC):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "actor_lr_schedule", "log_alpha_prime", "alpha_prime_optimizer",
-                "_alpha_prime_adam"]  # fmt: skip
+                "_alpha_prime_adam", "_cloning_behaviour"]  # fmt: skip
 
     def learn(
         self: SelfCQL,
