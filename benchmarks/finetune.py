@@ -5,7 +5,7 @@ data, and how does it compare with learning online from scratch?
 Usage::
 
     MINARI_DATASETS_PATH=/path/to/datasets python benchmarks/finetune.py [--seeds 0-2] [--offline-steps 30000] \\
-        [--online-steps 30000] [--datasets ...] [--max-workers 2]
+        [--online-steps 30000] [--datasets ...] [--rows rlad_sac,sac,iql,sac_scratch] [--max-workers 2]
 
 Rows: the recommended RLAD setting (``rlad_sac``), offline SAC (``sac``: the naive continuation) and IQL, each
 trained offline for ``--offline-steps`` gradient steps and then fine-tuned for ``--online-steps`` environment
@@ -43,23 +43,35 @@ DATASETS = "mini-d4rl/hopper/medium-v0,mini-d4rl/halfcheetah/medium-replay-v0,mi
 
 
 def run_grids(args: argparse.Namespace) -> pd.DataFrame:
-    """Run (or complete) the fine-tuned rows and the from-scratch row; :return: their runs, one row per run"""
+    """
+    Run (or complete) the rows of ``args.rows``; :return: the finished runs of every row, one row per run (the rows
+    run by earlier invocations included)
+    """
+    rows = args.rows.split(",")
+    unknown = sorted(set(rows) - {*FINETUNED.split(","), SCRATCH})
+    if unknown:
+        raise SystemExit(f"Unknown rows {unknown}: choose from {FINETUNED},{SCRATCH}")
     # Checkpoints every 10k steps: an interrupted run (offline phase and fine-tuning) resumes from the last one
     shared = ["--datasets", args.datasets, "--eval-freq", str(args.eval_freq), "--eval-episodes", "10", "--save-freq", "10000",
               "--max-workers", str(args.max_workers), "--finetune-steps", str(args.online_steps)]  # fmt: skip
-    grids = {
-        args.results / "offline_then_online": ["--algos", FINETUNED, "-n", str(args.offline_steps)],
-        args.results / "scratch": ["--algos", "sac", "-n", "1", "-params", "finetune_kwargs:dict(offline_fraction=0.0)"],
+    finetuned = [row for row in FINETUNED.split(",") if row in rows]
+    grids = {  # folder: (the grid's arguments, its algorithms to run now)
+        args.results / "offline_then_online": (["--algos", FINETUNED, "-n", str(args.offline_steps)], finetuned),
+        args.results / "scratch": (
+            ["--algos", "sac", "-n", "1", "-params", "finetune_kwargs:dict(offline_fraction=0.0)"],
+            ["sac"] if SCRATCH in rows else [],
+        ),
     }
     runs = []
-    for folder, grid in grids.items():
+    for folder, (grid, to_run) in grids.items():
         grid = [*grid, *shared, "-f", str(folder)]
-        for seed in benchmark.parse_seeds(args.seeds):
+        for seed in benchmark.parse_seeds(args.seeds) if to_run else []:
             with contextlib.suppress(SystemExit):  # a failed run is named by the runner; the others go on
-                benchmark.main([*grid, "--seeds", str(seed)])
+                benchmark.main([*grid, "--algos", ",".join(to_run), "--seeds", str(seed)])
         _, finished = benchmark.plan(benchmark.make_parser().parse_args([*grid, "--seeds", args.seeds]))
-        table = run_table(finished)
-        runs.append(table.assign(algo=SCRATCH) if folder.name == "scratch" else table)
+        if finished:
+            table = run_table(finished)
+            runs.append(table.assign(algo=SCRATCH) if folder.name == "scratch" else table)
     return pd.concat(runs, ignore_index=True) if runs else pd.DataFrame()
 
 
@@ -122,6 +134,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     """
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--datasets", default=DATASETS, help="comma-separated dataset ids")
+    rows = f"{FINETUNED},{SCRATCH}"
+    parser.add_argument("--rows", default=rows, help=f"comma-separated rows to run (default {rows}); the table has all")
     parser.add_argument("--seeds", default="0-2", help="seeds, run one after the other (default 0-2)")
     parser.add_argument("--offline-steps", type=int, default=30_000, help="gradient steps offline (default 30,000)")
     parser.add_argument("--online-steps", type=int, default=30_000, help="environment steps online (default 30,000)")
