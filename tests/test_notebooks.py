@@ -92,9 +92,12 @@ def check_quickstart(result: dict[str, Any]) -> None:
     # OfflineEvalCallback evaluated every GRADIENT_STEPS // 5 gradient steps
     assert result["evaluated_at"] == [steps // 5 * k for k in range(1, 6)]
     assert math.isfinite(result["normalized_score"])
-    # Logged every gradient step; the calibrated weights are capped at 1 and below it on average
-    assert len(result["weight_mean"]) == steps
-    assert all(0.0 < weight < 1.0 for weight in result["weight_mean"])
+    # Logged every gradient step: the critic, the fixed entropy coefficient and the actor penalty of the recommended setting
+    for name in ("mean_q", "penalty_actor_z", "ent_coef"):
+        assert len(result[name]) == steps and all(map(math.isfinite, result[name])), name
+    assert all(value == pytest.approx(0.05) for value in result["ent_coef"])
+    assert result["penalty_actor_z"] != [0.0] * steps
+    assert math.isfinite(result["data_score_median"]) and math.isfinite(result["random_score_median"])
     assert result["max_action_difference"] == 0.0
 
 
