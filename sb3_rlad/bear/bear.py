@@ -10,7 +10,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.bear.policies import BEARPolicy, BehaviourVAE, MlpPolicy
 from sb3_rlad.common.distributions import actor_log_prob, sample_squashed_gaussian
-from sb3_rlad.common.entropy import current_ent_coef, entropy_coefficient_loss
+from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
 from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
@@ -333,11 +333,7 @@ class BEAR(OfflineAlgorithm, SAC):
             actions_pi, log_prob = sample_squashed_gaussian(mean, log_std, None if noise is None else noise.actions)
             log_prob = log_prob.reshape(-1, 1)
             ent_coef = current_ent_coef(self)
-            if ent_coef_optimizer is not None:
-                assert self.log_ent_coef is not None
-                ent_coef_loss = entropy_coefficient_loss(self.log_ent_coef, log_prob, self.target_entropy)
-                descend(ent_coef_loss, ent_coef_optimizer)
-                losses["ent_coef_loss"] = ent_coef_loss.detach()
+            losses.update(ent_coef_step(self, log_prob, ent_coef_optimizer))
             min_qf_pi = th.cat(self.critic(observations, actions_pi), dim=1).min(dim=1, keepdim=True).values
             objective = ent_coef * log_prob - min_qf_pi
             actor_loss = actor_loss + self.actor_objective(objective, min_qf_pi, observations, actions_pi, weights)

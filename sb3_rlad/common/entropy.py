@@ -4,6 +4,8 @@ from typing import Protocol
 
 import torch as th
 
+from sb3_rlad.common.fast_step import StepOptimizer, descend
+
 
 class EntropyRegularized(Protocol):
     """The entropy-coefficient attributes SB3's SAC and sb3-contrib's TQC and CrossQ share."""
@@ -31,3 +33,21 @@ def entropy_coefficient_loss(log_ent_coef: th.Tensor, log_prob: th.Tensor, targe
     """
     # TQC keeps the target entropy as a numpy float32, SAC and CrossQ as a float: the same value.
     return -(log_ent_coef * (log_prob + float(target_entropy)).detach()).mean()
+
+
+def ent_coef_step(model: EntropyRegularized, log_prob: th.Tensor, optimizer: StepOptimizer | None) -> dict[str, th.Tensor]:
+    """
+    The hosts' entropy-coefficient step: one :func:`~sb3_rlad.common.fast_step.descend` on
+    :func:`entropy_coefficient_loss` when the coefficient is learned.
+
+    :param model: A SAC, TQC, CrossQ or BEAR model
+    :param log_prob: Log-probabilities of the actions sampled at the batch's observations, shape (batch, 1)
+    :param optimizer: The coefficient's optimizer (as the update steps it); None when the coefficient is fixed
+    :return: The detached ``ent_coef_loss``, if the coefficient is learned
+    """
+    if optimizer is None:
+        return {}
+    assert model.log_ent_coef is not None
+    ent_coef_loss = entropy_coefficient_loss(model.log_ent_coef, log_prob, model.target_entropy)
+    descend(ent_coef_loss, optimizer)
+    return {"ent_coef_loss": ent_coef_loss.detach()}

@@ -6,7 +6,7 @@ import torch as th
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.distributions import actor_log_prob
-from sb3_rlad.common.entropy import current_ent_coef, entropy_coefficient_loss
+from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
 from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
@@ -96,12 +96,7 @@ class SoftActorCritic(OfflineAlgorithm):
         """
         actions_pi, log_prob = actor_log_prob(self.actor, data.observations, None if noise is None else noise.actions)
         ent_coef = current_ent_coef(self)
-        losses: dict[str, th.Tensor] = {}
-        if ent_coef_optimizer is not None:
-            assert self.log_ent_coef is not None
-            ent_coef_loss = entropy_coefficient_loss(self.log_ent_coef, log_prob, self.target_entropy)
-            descend(ent_coef_loss, ent_coef_optimizer)
-            losses["ent_coef_loss"] = ent_coef_loss.detach()
+        losses = ent_coef_step(self, log_prob, ent_coef_optimizer)
 
         with th.no_grad():
             next_noise = None if noise is None else noise.next_actions

@@ -7,7 +7,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.distributions import actor_log_prob
-from sb3_rlad.common.entropy import current_ent_coef, entropy_coefficient_loss
+from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
 from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.target_update import TargetUpdater
@@ -120,11 +120,7 @@ class RLADCrossQ(RLADMixin, CrossQ):
         self.actor.set_bn_training_mode(True)
         actions_pi, log_prob = actor_log_prob(self.actor, data.observations)
         self.actor.set_bn_training_mode(False)
-        if ent_coef_optimizer is not None:
-            assert self.log_ent_coef is not None
-            ent_coef_loss = entropy_coefficient_loss(self.log_ent_coef, log_prob, self.target_entropy)
-            descend(ent_coef_loss, ent_coef_optimizer)
-            losses["ent_coef_loss"] = ent_coef_loss.detach()
+        losses.update(ent_coef_step(self, log_prob, ent_coef_optimizer))
         self.critic.set_bn_training_mode(False)
         min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
         actor_loss = self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
