@@ -34,9 +34,13 @@ def sample_squashed_gaussian(
     noise = th.empty_like(mean).normal_() if noise is None else noise
     gaussian_actions = mean + noise * std
     actions = th.tanh(gaussian_actions)
+    return actions, _squashed_log_prob(gaussian_actions, actions, mean, std)
+
+
+def _squashed_log_prob(gaussian_actions: th.Tensor, actions: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.Tensor:
+    """:return: ``log N(gaussian_actions; mean, std)`` summed over the action dimensions, less the tanh's log-Jacobian"""
     gaussian_log_prob = -((gaussian_actions - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI
-    log_prob = gaussian_log_prob.sum(dim=1) - th.log(1 - actions**2 + TANH_LOG_PROB_EPSILON).sum(dim=1)
-    return actions, log_prob
+    return gaussian_log_prob.sum(dim=1) - th.log(1 - actions**2 + TANH_LOG_PROB_EPSILON).sum(dim=1)
 
 
 def squashed_gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.Tensor) -> th.Tensor:
@@ -54,8 +58,7 @@ def squashed_gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.
     epsilon = th.finfo(actions.dtype).eps
     clipped = actions.clamp(min=-1.0 + epsilon, max=1.0 - epsilon)
     gaussian_actions = 0.5 * (clipped.log1p() - (-clipped).log1p())
-    gaussian_log_prob = -((gaussian_actions - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI
-    return gaussian_log_prob.sum(dim=1) - th.log(1 - actions**2 + TANH_LOG_PROB_EPSILON).sum(dim=1)
+    return _squashed_log_prob(gaussian_actions, actions, mean, std)
 
 
 def actor_log_prob(
