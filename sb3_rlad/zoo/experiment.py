@@ -257,17 +257,21 @@ def _trained_agent_config(args: argparse.Namespace, hyperparams: dict[str, Any],
     The config of a continued agent: its own run's config if it has one, with the total number of gradient
     steps (none more when it is only fine-tuned: ``--finetune-steps`` without ``-n``) and the fine-tuning.
     """
-    agent_config = Path(args.trained_agent).parent / CONFIG_FILE
-    config = load_yaml(agent_config) if agent_config.is_file() else dict(hyperparams)
+    config = _agent_run_config(args) or dict(hyperparams)
     more = 0 if args.finetune_steps > 0 and args.n_timesteps < 0 else hyperparams["n_timesteps"]
-    finetuning = {key: hyperparams[key] for key in ("finetune_steps", "finetune_kwargs") if key in hyperparams}
+    finetuning: dict[str, Any] = {key: hyperparams[key] for key in ("finetune_steps", "finetune_kwargs") if key in hyperparams}
     return {**config, "n_timesteps": done + more, "seed": hyperparams["seed"], **finetuning}
+
+
+def _agent_run_config(args: argparse.Namespace) -> dict[str, Any] | None:
+    """:return: The config of the continued agent's own run (``config.yml`` beside it), or None if it has none"""
+    path = Path(args.trained_agent).parent / CONFIG_FILE
+    return load_yaml(path) if path.is_file() else None
 
 
 def _trained_agent_dataset(args: argparse.Namespace) -> dict[str, Any]:
     """:return: The dataset and its transforms from a continued agent's own run config (none: the zoo entry's)"""
-    agent_config = Path(args.trained_agent).parent / CONFIG_FILE
-    config = load_yaml(agent_config) if agent_config.is_file() else {}
+    config = _agent_run_config(args) or {}
     return {key: config[key] for key in ("dataset", "dataset_kwargs") if key in config}
 
 
