@@ -36,6 +36,14 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
     ),
+    "sac_actor0.3_ent0.05_normalized": (
+        "rlad_sac",
+        [*DENSITY, "actor_penalty:0.3", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
+    ),
+    "sac_actor0.1_target0.1_ent0.05_normalized": (
+        "rlad_sac",
+        [*DENSITY, "actor_penalty:0.1", "target_penalty:0.1", "ent_coef:0.05", NORMALIZED],
+    ),
     "sac_actor0.1_target0.1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.1", "target_penalty:0.1", "ent_coef:0.05"]),
     "sac_actor1_ent_auto": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:auto"]),
     "sac_actor1_target0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0.3", "ent_coef:0.05"]),

@@ -6,10 +6,11 @@ Run a grid of offline runs (algorithms x datasets x seeds) and aggregate it into
 Each run is ``python -m sb3_rlad.train`` with the D4RL protocol (evaluation every ``--eval-freq`` steps,
 ``--eval-episodes`` deterministic episodes, ``zoo_configs/<algo>.yml``). A run already finished with
 the same hyperparameters and seed is skipped; a crashed run is retried once (it resumes from its last
-checkpoint). The normalized scores (last and best evaluation, mean +- std over seeds, per dataset and
-averaged) are written to ``<log-folder>/benchmark/``: ``runs.csv``, ``summary.csv``, ``summary.md``
-and ``learning_curves.png``, with the training diagnostics of every run (its last mean Q and entropy coefficient
-in ``diagnostics.md``, their curves in ``diagnostics.png``).
+checkpoint); ``--aggregate-only`` starts no run and makes the table of the finished ones. The normalized
+scores (last and best evaluation, mean +- std over seeds, per dataset and averaged) are written to
+``<log-folder>/benchmark/``: ``runs.csv``, ``summary.csv``, ``summary.md`` and ``learning_curves.png``, with the
+training diagnostics of every run (its last mean Q and entropy coefficient in ``diagnostics.md``, their curves in
+``diagnostics.png``).
 
 ``--backend ray`` runs each run as a Ray task (one CPU; a share of a GPU when the cluster has one) on a
 local Ray of ``--max-workers`` CPUs, or on an existing cluster with ``--ray-address``; the output is the
@@ -97,6 +98,9 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("-conf", "--conf-file", help="YAML file for every algorithm, or a folder of <algo>.yml files")
     parser.add_argument("-params", "--hyperparams", nargs="+", default=[], help="key:value overrides for every run")
     parser.add_argument("--device", default="auto", help="PyTorch device of the runs")
+    parser.add_argument(
+        "--aggregate-only", action="store_true", help="Start no run: aggregate the grid's finished runs (a partial table)"
+    )
     return parser
 
 
@@ -181,9 +185,12 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
         jobs, finished = plan(args)
     except ConfigError as error:
         parser.exit(2, f"{parser.prog}: error: {error}\n")
-    print(
-        f"{len(jobs) + len(finished)} runs: {len(finished)} already finished, {len(jobs)} to do on the {args.backend} backend"
-    )
+    total = len(jobs) + len(finished)
+    if args.aggregate_only:
+        print(f"{total} runs: {len(finished)} finished, {len(jobs)} left out (--aggregate-only)")
+        jobs = []
+    else:
+        print(f"{total} runs: {len(finished)} already finished, {len(jobs)} to do on the {args.backend} backend")
     with Display(len(jobs), len(finished)) as display:
         outcomes = execute(args, jobs, display)
     done = finished + [(o.job.algo, o.job.dataset, o.job.seed, o.folder) for o in outcomes if o.folder is not None]

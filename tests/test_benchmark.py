@@ -94,6 +94,12 @@ def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: 
     pd.testing.assert_frame_equal(again, summary)
     assert len(list_runs(logs / "sac", SLUG)) == 2
 
+    # A wider grid aggregated without running: the table of the finished runs, the missing seed left out
+    partial = benchmark.main([*bench_args(confs, logs), "--seeds", "0-2", "--aggregate-only"])
+    assert "6 runs: 4 finished, 2 left out (--aggregate-only)" in capsys.readouterr().out
+    pd.testing.assert_frame_equal(partial, summary)
+    assert len(list_runs(logs / "sac", SLUG)) == 2
+
 
 def test_ray_benchmark_table_equals_a_hand_computation(
     confs: Path, tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
