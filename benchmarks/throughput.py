@@ -58,7 +58,7 @@ POLICY_KWARGS = {"net_arch": [256, 256]}
 BATCH_SIZE = 256
 BASELINE = "SB3 SAC.train()"
 # The variants also measured on a fine-tuning batch (finetune(): half the batch from the online transitions)
-FINETUNE_ROWS = ("OfflineSAC", "RLADSAC action_density penalties")
+FINETUNE_ROWS = ("OfflineSAC", "RLADSAC recommended setting")
 
 
 def load_data() -> OfflineReplayBuffer:
@@ -97,11 +97,14 @@ def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[
     svdd = DeepSVDD().fit(buffer, epochs=1, seed=0, device="cpu")
     density = ActionDensity(atanh_actions=True).fit(buffer, epochs=1, seed=0, device="cpu")
     penalties = {"detector": density, "weight_fn": "none", "actor_penalty": 0.1, "target_penalty": 0.1}
+    # zoo_configs/rlad_sac.yml's default entry (its observation standardization costs nothing per step)
+    recommended = {"detector": density, "weight_fn": "none", "actor_penalty": 0.1, "ent_coef": 0.05}
     settings: dict[str, tuple[type[OfflineAlgorithm], dict[str, Any]]] = {
         "OfflineSAC": (OfflineSAC, {}),
         "RLADSAC deep_svdd (paper weights)": (RLADSAC, {"detector": svdd}),
         "RLADSAC dagmm (paper weights)": (RLADSAC, {"detector": DAGMM().fit(buffer, epochs=1, seed=0, device="cpu")}),
         "RLADSAC action_density penalties": (RLADSAC, penalties),
+        "RLADSAC recommended setting": (RLADSAC, recommended),
         "OfflineTD3": (OfflineTD3, {}),
         "RLADTD3 action_density penalties": (RLADTD3, penalties),
         "TD3BC": (TD3BC, {}),
