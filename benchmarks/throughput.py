@@ -124,13 +124,17 @@ def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[
             model = algo("MlpPolicy", dataset=buffer, batch_size=BATCH_SIZE, seed=0, device="cpu",
                          compile_update=compiled, **{"policy_kwargs": dict(POLICY_KWARGS), **kwargs})  # fmt: skip
             model.set_logger(configure(None, []))
-            variants[f"{label}{', compiled' if compiled else ''}"] = partial(model.train, batch_size=BATCH_SIZE)
+            name = f"{label}{', compiled' if compiled else ''}"
+            variants[name] = partial(train_on, model, buffer)
             if label in FINETUNE_ROWS:
-                model.replay_buffer = fine_tuning_buffer(buffer)
-                variants[f"{label}{', compiled' if compiled else ''}, fine-tuning batch"] = partial(
-                    model.train, batch_size=BATCH_SIZE
-                )
+                variants[f"{name}, fine-tuning batch"] = partial(train_on, model, fine_tuning_buffer(buffer))
     return {label: step for label, step in variants.items() if only is None or only in label or label == BASELINE}
+
+
+def train_on(model: OfflineAlgorithm, buffer: OfflineReplayBuffer | MixedReplayBuffer, gradient_steps: int) -> None:
+    """``gradient_steps`` steps of ``model`` on batches of ``buffer`` (one model measured on two buffers)."""
+    model.replay_buffer = buffer
+    model.train(gradient_steps, batch_size=BATCH_SIZE)
 
 
 def fine_tuning_buffer(buffer: OfflineReplayBuffer, n_online: int = 5000) -> MixedReplayBuffer:
