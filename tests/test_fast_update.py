@@ -20,6 +20,7 @@ from sb3_rlad.rlad_crossq import RLADCrossQ
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
 from sb3_rlad.rlad_tqc import RLADTQC
+from sb3_rlad.sac import OfflineSAC
 from sb3_rlad.td3_bc import TD3BC
 
 from helpers import DETECTOR_FIT, SMALL_SVDD, Bandit, bandit_dataset, small_net
@@ -200,6 +201,19 @@ def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineRep
         assert compiled.log_lagrange != 0.0  # the Lagrange steps ran
         th.testing.assert_close(compiled.log_lagrange, eager.log_lagrange)
         th.testing.assert_close(compiled.log_ent_coef, eager.log_ent_coef)
+
+
+def test_many_compiled_settings_in_one_process(pendulum: OfflineReplayBuffer, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each setting that changes the update's code path (here a learned or a fixed entropy coefficient) gets its own
+    graph of the one update function: dynamo's per-function limit (8 by default, here 1 so that two settings show
+    it) must not stop a sweep or a benchmark that compiles many settings in one process."""
+    monkeypatch.setattr(th._dynamo.config, "recompile_limit", 1)
+    for ent_coef in ("auto", 0.1):
+        model = OfflineSAC("MlpPolicy", dataset=pendulum, batch_size=64, seed=0, device="cpu", policy_kwargs=small_net(),
+                           ent_coef=ent_coef, compile_update=True)  # fmt: skip
+        before = [param.clone() for param in model.policy.parameters()]
+        model.learn(2)
+        assert all(not th.equal(a, b) for a, b in zip(before, model.policy.parameters(), strict=True))
 
 
 def test_algorithms_without_a_compiled_update_refuse_it() -> None:

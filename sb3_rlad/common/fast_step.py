@@ -15,8 +15,10 @@ import torch._dynamo
 COMPILE_BACKEND = "inductor"
 # torch.compile's mode per device type: CUDA graphs on a GPU (one launch per step), the default elsewhere
 COMPILE_MODES = {"cuda": "reduce-overhead"}
-# Lets dynamo put torch.autograd.grad (forward and backward) into the compiled graph instead of breaking it there
-TRACE_AUTOGRAD = {"trace_autograd_ops": True}
+# The dynamo settings of a compiled step: torch.autograd.grad (forward and backward) inside the graph instead of a
+# break there; and room for many models in one process: every model (and warm-start phase) of an algorithm gets its
+# own graph of the one update function, and dynamo's default limit fails a fullgraph function's 9th
+DYNAMO_CONFIG = {"trace_autograd_ops": True, "recompile_limit": 256}
 
 
 class AdamTensors(NamedTuple):
@@ -205,7 +207,7 @@ def compile_step(step: Callable[..., Any], device: th.device) -> Callable[..., A
     compiled = th.compile(step, fullgraph=True, backend=COMPILE_BACKEND, mode=mode)
 
     def run(*args: Any) -> Any:
-        with torch._dynamo.config.patch(TRACE_AUTOGRAD):
+        with torch._dynamo.config.patch(DYNAMO_CONFIG):
             return compiled(*args)
 
     return run
