@@ -16,8 +16,9 @@ COMPILE_BACKEND = "inductor"
 # torch.compile's mode per device type: CUDA graphs on a GPU (one launch per step), the default elsewhere
 COMPILE_MODES = {"cuda": "reduce-overhead"}
 # The dynamo settings of a compiled step: torch.autograd.grad (forward and backward) inside the graph instead of a
-# break there; and room for many models in one process: every model (and warm-start phase) of an algorithm gets its
-# own graph of the one update function, and dynamo's default limit fails a fullgraph function's 9th
+# break there; and room for many settings in one process: every setting that changes the update's code path (an
+# entropy coefficient learned or fixed, a penalty on or off, a warm-start phase) gets its own graph of the one update
+# function, and dynamo's default limit fails a fullgraph function's 9th
 DYNAMO_CONFIG = {"trace_autograd_ops": True, "recompile_limit": 256}
 
 
