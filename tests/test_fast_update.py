@@ -21,6 +21,7 @@ from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
 from sb3_rlad.rlad_tqc import RLADTQC
 from sb3_rlad.sac import OfflineSAC
+from sb3_rlad.td3 import OfflineTD3
 from sb3_rlad.td3_bc import TD3BC
 
 from helpers import DETECTOR_FIT, SMALL_SVDD, Bandit, bandit_dataset, small_net
@@ -176,16 +177,20 @@ CQL_SETTINGS = {"bc_steps": 2, "lagrange_threshold": 1.0, "cql_n_actions": 3}
 BEAR_SETTINGS = {"warmup_steps": 2, "ent_coef": "auto", "n_target_samples": 3, "n_mmd_samples": 2}
 
 
-@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC, RLADCQL, RLADBEAR, BC, GaussianBC, IQL, CQL, BEAR])
+@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC, RLADCrossQ, RLADCQL, RLADBEAR, BC, GaussianBC, IQL, CQL, BEAR])
 def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, algo: type) -> None:
-    """TD3's two graphs (with and without the delayed actor update), TQC's, CQL's and the baselines' against the eager step."""
-    rlad = algo in (RLADTD3, RLADTQC, RLADCQL, RLADBEAR)
+    """TD3's and CrossQ's two graphs (with and without the delayed actor update), TQC's, CQL's and the baselines'
+    against the eager step."""
+    rlad = algo in (RLADTD3, RLADTQC, RLADCrossQ, RLADCQL, RLADBEAR)
     kwargs: dict[str, Any] = {"detector": svdd, "actor_penalty": 0.5, "target_penalty": 0.5} if rlad else {}
     if issubclass(algo, CQL):
         kwargs.update(CQL_SETTINGS)
     if issubclass(algo, BEAR):
         kwargs.update(BEAR_SETTINGS)
-    net = small_net(n_quantiles=5) if algo is RLADTQC else small_net()
+    if algo is RLADCrossQ:
+        kwargs["policy_delay"] = 2  # two actor updates in 5 steps: the second one past the batch renorm's warm-up
+    extra = {RLADTQC: {"n_quantiles": 5}, RLADCrossQ: {"renorm_warmup_steps": 0}}
+    net = small_net(**extra.get(algo, {}))
     settings = {"batch_size": 64, "seed": 0, "device": "cpu", "policy_kwargs": net, **kwargs}
     eager = algo("MlpPolicy", dataset=pendulum, compile_update=False, **settings)
     compiled = algo("MlpPolicy", dataset=pendulum, compile_update=True, **settings)
@@ -216,9 +221,13 @@ def test_many_compiled_settings_in_one_process(pendulum: OfflineReplayBuffer, mo
         assert all(not th.equal(a, b) for a, b in zip(before, model.policy.parameters(), strict=True))
 
 
+class EagerOnlyTD3(OfflineTD3):
+    compilable = False
+
+
 def test_algorithms_without_a_compiled_update_refuse_it() -> None:
     dataset = bandit_dataset(noise=0.5, n=100)
-    with pytest.raises(ValueError, match="RLADCrossQ has no compiled update: compile_update must be False or 'auto'"):
-        RLADCrossQ("MlpPolicy", Bandit(), dataset=dataset, weight_fn="none", device="cpu", compile_update=True)
+    with pytest.raises(ValueError, match="EagerOnlyTD3 has no compiled update: compile_update must be False or 'auto'"):
+        EagerOnlyTD3("MlpPolicy", Bandit(), dataset=dataset, device="cpu", compile_update=True)
     with pytest.raises(ValueError, match="compile_update must be True, False or 'auto', got 'yes'"):
         BEAR("MlpPolicy", Bandit(), dataset=dataset, device="cpu", compile_update="yes")

@@ -37,8 +37,9 @@ NAMES = list(ALGORITHMS)
 
 
 def algorithm_net(name: str) -> dict[str, Any]:
-    """Tiny policy kwargs of an algorithm (TQC with few quantiles)."""
-    return small_net(n_quantiles=5) if name == "tqc" else small_net()
+    """Tiny policy kwargs of an algorithm (TQC with few quantiles; CrossQ's batch renormalization past its warm-up)."""
+    extra = {"tqc": {"n_quantiles": 5}, "crossq": {"renorm_warmup_steps": 2}}
+    return small_net(**extra.get(name, {}))
 
 
 @pytest.fixture(scope="module")

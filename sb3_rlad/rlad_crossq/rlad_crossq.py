@@ -6,6 +6,7 @@ from sb3_contrib.crossq.policies import MlpPolicy
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
+from sb3_rlad.common.batch_renorm import make_branch_free, set_renorm_training
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
 from sb3_rlad.common.fast_step import StepOptimizer, descend
@@ -49,8 +50,16 @@ class RLADCrossQ(RLADMixin, CrossQ):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
 
-    # sb3-contrib's BatchRenorm branches on its step count, a host value one graph cannot hold: eager only
-    compilable = False
+    compilable = True
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        # sb3-contrib's BatchRenorm branches on its step count in Python, which one compiled graph cannot hold
+        self._actor_renorms = make_branch_free(self.actor)
+        self._critic_renorms = make_branch_free(self.critic)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_actor_renorms", "_critic_renorms"]
 
     def _make_target_updaters(self) -> list[TargetUpdater]:
         return []  # CrossQ has no target network
@@ -61,14 +70,24 @@ class RLADCrossQ(RLADMixin, CrossQ):
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         # CrossQ counts the update first: the delayed updates happen when the count is a multiple of policy_delay.
         self._n_updates += 1
-        if self.use_sde:
-            self.actor.reset_noise()
-        losses, q_values = self._update(data, self._n_updates % self.policy_delay == 0, *self._step_optimizers())
+        update_actor = self._n_updates % self.policy_delay == 0
+        optimizers = self._step_optimizers()
+        if self._compiled_update is None:
+            if self.use_sde:
+                self.actor.reset_noise()
+            losses, q_values = self._update(data, None, None, update_actor, *optimizers)
+        else:
+            # The random numbers of the update, drawn in the eager step's order: at s', then (delayed updates) at s
+            next_noise = th.empty_like(data.actions).normal_()
+            actor_noise = th.empty_like(data.actions).normal_() if update_actor else None
+            losses, q_values = self._compiled_update(data, next_noise, actor_noise, update_actor, *optimizers)
         self.record_update(losses, q_values)
 
     def _update(
         self,
         data: ReplayBufferSamples,
+        next_noise: th.Tensor | None,
+        actor_noise: th.Tensor | None,
         update_actor: bool,
         actor_optimizer: StepOptimizer,
         critic_optimizer: StepOptimizer,
@@ -79,6 +98,8 @@ class RLADCrossQ(RLADMixin, CrossQ):
         actor's (sb3-contrib's ``CrossQ.train()``).
 
         :param data: The batch
+        :param next_noise: The standard normal draws of a' ~ pi(s'); None: drawn where they are used
+        :param actor_noise: The same of a~ ~ pi(s) (delayed updates only)
         :param update_actor: Whether this update includes the delayed updates
         :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
         :param critic_optimizer: The critic's optimizer
@@ -88,19 +109,19 @@ class RLADCrossQ(RLADMixin, CrossQ):
         # The coefficient of the whole update, before a delayed step changes it
         ent_coef = current_ent_coef(self)
         with th.no_grad():
-            self.actor.set_bn_training_mode(False)
-            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations)
+            set_renorm_training(self._actor_renorms, False)
+            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
             weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
 
         # One joint pass of (s, a) and (s', a'): the BatchRenorm statistics are those of the mixture.
-        self.critic.set_bn_training_mode(True)
+        set_renorm_training(self._critic_renorms, True)
         all_q_values = th.cat(
             self.critic(
                 th.cat([data.observations, data.next_observations], dim=0), th.cat([data.actions, next_actions], dim=0)
             ),
             dim=1,
         )
-        self.critic.set_bn_training_mode(False)
+        set_renorm_training(self._critic_renorms, False)
         current_q_values, next_q_values = th.split(all_q_values, data.observations.shape[0], dim=0)
         # (batch, n_critics) -> (n_critics, batch, 1)
         current_q_values = current_q_values.T[..., None]
@@ -117,11 +138,11 @@ class RLADCrossQ(RLADMixin, CrossQ):
         if not update_actor:
             return losses, current_q_values.detach()
 
-        self.actor.set_bn_training_mode(True)
-        actions_pi, log_prob = actor_log_prob(self.actor, data.observations)
-        self.actor.set_bn_training_mode(False)
+        set_renorm_training(self._actor_renorms, True)
+        actions_pi, log_prob = actor_log_prob(self.actor, data.observations, actor_noise)
+        set_renorm_training(self._actor_renorms, False)
         losses.update(ent_coef_step(self, log_prob, ent_coef_optimizer))
-        self.critic.set_bn_training_mode(False)
+        set_renorm_training(self._critic_renorms, False)
         min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
         actor_loss = self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
         descend(actor_loss, actor_optimizer)
