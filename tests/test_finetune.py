@@ -189,6 +189,36 @@ def test_a_saved_fine_tuning_continues_exactly_where_it_stopped(tmp_path: Path) 
     assert loaded.replay_buffer.online_size == 30
 
 
+def test_the_detector_refits_on_the_dataset_and_the_online_transitions(tmp_path: Path) -> None:
+    model = _rlad()
+    model.learn(10)
+    offline_detector = model.detector
+    assert offline_detector is not None and offline_detector.fit_metadata["n_samples"] == 200
+    model.finetune(20, detector_refit_interval=8, buffer_size=50)  # refits at online steps 8 and 16
+    assert model.detector_refits == 2 and model.detector is not offline_detector
+    assert type(model.detector) is type(offline_detector) and model.detector.get_params() == offline_detector.get_params()
+    assert model.detector.fit_metadata["n_samples"] == 200 + 16
+    assert model.detector.dataset_name == offline_detector.dataset_name
+    # The standardized score is the refitted detector's
+    assert model._score_median == model.detector.calibration_stats["median"]
+    model.save(tmp_path / "model.zip")
+    model.save_replay_buffer(tmp_path / "online.pt")
+    loaded = RLADSAC.load(tmp_path / "model.zip", env=Bandit(), dataset=model.dataset, device="cpu")
+    assert loaded.detector is not None and loaded.detector.fit_metadata["n_samples"] == 216  # the refitted one's file
+    loaded.load_replay_buffer(tmp_path / "online.pt")
+    loaded.finetune(10)  # the schedule goes on: a refit at online step 24, on the 24 transitions then held
+    assert loaded.detector_refits == 3 and loaded.detector.fit_metadata["n_samples"] == 200 + 24
+
+
+def test_detector_refits_are_refused_outside_fine_tuning_and_with_a_bad_interval() -> None:
+    model = _rlad()
+    model.learn(4)
+    with pytest.raises(ValueError, match="holds no online transitions: refit the detector while fine-tuning"):
+        model.refit_detector()
+    with pytest.raises(ValueError, match="detector_refit_interval must be a whole number >= 0, got -5"):
+        model.finetune(4, detector_refit_interval=-5)
+
+
 def test_online_transitions_of_another_dataset_are_refused(tmp_path: Path) -> None:
     model = make(OfflineSAC, bandit_dataset(noise=0.5, n=100), batch_size=16)
     model.finetune(4)

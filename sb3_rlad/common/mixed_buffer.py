@@ -100,6 +100,11 @@ class MixedReplayBuffer(ReplayBuffer):
         online = self._online[th.randint(self.online_size, (n_online,), device=self.device)]
         return self.dataset.as_samples(th.cat([offline, online]))
 
+    def observation_action_pairs(self) -> tuple[th.Tensor, th.Tensor]:
+        """:return: The observations and actions of the dataset and of the online transitions held, in that order"""
+        online = self.dataset.as_samples(self._online[: self.online_size])
+        return th.cat([self.dataset.observations, online.observations]), th.cat([self.dataset.actions, online.actions])
+
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
         raise NotImplementedError("MixedReplayBuffer samples with sample()")
 

@@ -9,6 +9,7 @@ from typing import Any, Literal, TypeVar
 import torch as th
 
 from sb3_rlad.common.losses import weighted_mean
+from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.detectors import BaseDetector, load_detector, make_detector
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
@@ -98,7 +99,10 @@ class RLADMixin(OfflineAlgorithm):
         self.actor_penalty = float(actor_penalty)
         self.target_penalty = float(target_penalty)
         self.target_penalty_clip = float(target_penalty_clip)
-        self.penalty_decay_steps = 0  # set by finetune()
+        # Set by finetune(): the penalties' decay, and the detector's refits on the online transitions
+        self.penalty_decay_steps = 0
+        self.detector_refit_interval = 0
+        self.detector_refits = 0
         self.weight_fn = weight_fn
         self.w_max = w_max
         self.calibration = calibration
@@ -311,25 +315,33 @@ class RLADMixin(OfflineAlgorithm):
         callback: Any = None,
         *,
         penalty_decay_steps: int | None = None,
+        detector_refit_interval: int | None = None,
         **kwargs: Any,
     ) -> SelfRLADMixin:
         """
-        :meth:`OfflineAlgorithm.finetune`, with the RLAD terms online: the detector stays the one fitted on the
-        dataset, the loss weights are kept, and the penalties keep their strength unless ``penalty_decay_steps``
-        scales both of them linearly to 0 over that many environment steps (SPOT's schedule for its actor penalty).
+        :meth:`OfflineAlgorithm.finetune`, with the RLAD terms online. By default the detector stays the one fitted
+        on the dataset and the weights and penalties keep their strength. Two schedules change that, counted in
+        environment steps of fine-tuning and saved with the model (a resumed fine-tuning continues them):
+        ``penalty_decay_steps`` scales both penalties linearly to 0 (SPOT's schedule for its actor penalty), and
+        ``detector_refit_interval`` refits the detector on the dataset and the online transitions so far
+        (:meth:`refit_detector`), so that the actions the agent has tried count as supported.
 
         :param total_timesteps: Environment steps to take
         :param env: Environment to collect in; default: the model's
         :param callback: Callback(s) called at every environment step
         :param penalty_decay_steps: Environment steps over which the penalties decay to 0 (0: they stay); default:
-            the value of the previous call (0 at first), so that a resumed fine-tuning keeps its schedule
+            the value of the previous call (0 at first)
+        :param detector_refit_interval: Environment steps between two refits of the detector (0: never); default:
+            the value of the previous call (0 at first)
         :param kwargs: :meth:`OfflineAlgorithm.finetune`'s other arguments
         :return: The fine-tuned model
         """
-        if penalty_decay_steps is not None:
-            if not (isinstance(penalty_decay_steps, int) and penalty_decay_steps >= 0):
-                raise ValueError(f"penalty_decay_steps must be a whole number >= 0, got {penalty_decay_steps!r}")
-            self.penalty_decay_steps = penalty_decay_steps
+        schedules = {"penalty_decay_steps": penalty_decay_steps, "detector_refit_interval": detector_refit_interval}
+        for name, value in schedules.items():
+            if value is not None:
+                if not (isinstance(value, int) and value >= 0):
+                    raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
+                setattr(self, name, value)
         self._update_penalty_scale()
         return super().finetune(total_timesteps, env, callback, **kwargs)
 
@@ -337,11 +349,36 @@ class RLADMixin(OfflineAlgorithm):
         super()._on_step()
         if self.penalty_decay_steps:
             self._update_penalty_scale()
+        if self.detector_refit_interval and self.online_timesteps >= (self.detector_refits + 1) * self.detector_refit_interval:
+            self.refit_detector()
 
     def _update_penalty_scale(self) -> None:
         """The penalties' share of their strength at the current environment step of fine-tuning."""
         progress = self.online_timesteps / self.penalty_decay_steps if self.penalty_decay_steps else 0.0
         self.penalty_scale.fill_(max(0.0, 1.0 - progress))
+
+    def refit_detector(self) -> BaseDetector:
+        """
+        Fit a new detector of the current one's class and hyperparameters (and the model's ``detector_fit_kwargs``)
+        on the dataset and the online transitions of fine-tuning, and use it: its calibration is then that of the
+        grown data.
+
+        :return: The new detector
+        """
+        if not isinstance(self.replay_buffer, MixedReplayBuffer):
+            raise ValueError(f"This {type(self).__name__} holds no online transitions: refit the detector while fine-tuning")
+        if self.detector is None:
+            raise ValueError(f"This {type(self).__name__} has no detector to refit")
+        detector = type(self.detector)(**self.detector.get_params())
+        fit_kwargs = {"seed": self.seed, **self.detector_fit_kwargs}
+        detector.fit(self.replay_buffer.observation_action_pairs(), device=self.device, **fit_kwargs)
+        detector.dataset_name = self.detector.dataset_name
+        self.detector_refits += 1
+        if self.verbose >= 1:
+            online, offline = self.replay_buffer.online_size, self.dataset.size()
+            print(f"Refitted the detector on {online:,} online and {offline:,} offline pairs")
+        self.set_detector(detector)
+        return detector
 
     def sample_weights(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """
