@@ -66,10 +66,6 @@ def assert_all_close(ours: dict[str, th.Tensor], theirs: dict[str, th.Tensor]) -
         th.testing.assert_close(value, theirs[name], msg=name)
 
 
-def logged_statistics(model: RLADSAC) -> dict[str, float]:
-    return {name: float(total) / model._statistic_counts[name] for name, total in model._statistic_sums.items()}
-
-
 def test_adam_update_is_torch_adam() -> None:
     th.manual_seed(0)
     ours, theirs = th.randn(5, 3), th.randn(4)
@@ -127,8 +123,8 @@ def test_compiled_update_is_the_eager_update_saved_and_loaded(
     assert_all_close(trained(compiled, 4, seed=1), trained(eager, 4, seed=1))
     # The same losses, Q-values and detector weights were logged; the weights are far from 1, so the parameters
     # would differ had the compiled graph not applied them.
-    statistics = logged_statistics(compiled)
-    assert statistics == pytest.approx(logged_statistics(eager), rel=1e-4)
+    statistics = compiled.update_statistics()
+    assert statistics == pytest.approx(eager.update_statistics(), rel=1e-4)
     assert statistics["rlad/weight_min"] < 0.9
 
     compiled.save(tmp_path / "model.zip")
@@ -144,7 +140,7 @@ def test_compiled_update_scores_with_residual_atanh_detectors(pendulum: OfflineR
     eager = make_rlad(pendulum, detector=detector)
     compiled = make_rlad(pendulum, detector=detector, compile_update=True)
     assert_all_close(trained(compiled, 3, seed=1), trained(eager, 3, seed=1))
-    assert logged_statistics(compiled)["rlad/weight_min"] < 0.9
+    assert compiled.update_statistics()["rlad/weight_min"] < 0.9
 
 
 def test_compiled_update_refuses_gsde(pendulum: OfflineReplayBuffer) -> None:

@@ -73,7 +73,7 @@ def test_each_penalty_changes_the_update_and_is_logged(
     assert penalized.uses_detector and not penalized.weights_losses
     ours, theirs = parameters_after(penalized, 6), parameters_after(plain, 6)
     assert any(not th.equal(value, theirs[name]) for name, value in ours.items())
-    logged = set(penalized._statistic_sums)
+    logged = set(penalized.update_statistics())
     assert ("rlad/penalty_actor_z" in logged) == ("actor_penalty" in penalty)
     assert ("rlad/penalty_target" in logged) == ("target_penalty" in penalty)
     assert "rlad/weight_mean" not in logged

@@ -157,7 +157,15 @@ def test_delayed_actor_loss_is_logged_over_its_own_updates(
     logged = dict(zip(header, values, strict=True))
     for key in ("train/critic_loss", "train/actor_loss", "train/mean_q", "rlad/weight_mean"):
         assert logged[key], key
-    assert model._statistic_counts == {}
+    assert model.update_statistics() == {}
+
+    # A loss that only delayed updates have is averaged over those updates.
+    model._layer_statistics = {}
+    model.record_update({"critic_loss": th.tensor(1.0)}, th.ones(4, 2))
+    model.record_update({"critic_loss": th.tensor(3.0), "actor_loss": th.tensor(-2.0)}, th.full((4, 2), 3.0))
+    model.record_update({"critic_loss": th.tensor(5.0)}, th.ones(4, 2))
+    assert model.update_statistics() == {"critic_loss": 3.0, "mean_q": 5 / 3, "actor_loss": -2.0}
+    model.dump_logs()
 
     # A loss that only delayed updates have is named right when it is the one that diverges.
     finite, nan = th.tensor(1.0), th.tensor(float("nan"))

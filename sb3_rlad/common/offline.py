@@ -301,8 +301,10 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     # Logging and the divergence guard, without a host sync per update
 
     def _reset_update_statistics(self) -> None:
-        self._statistic_sums: dict[str, th.Tensor] = {}
-        self._statistic_counts: dict[str, int] = {}
+        # Sums and counts of the updates' statistics, by the tuple of names an update logs (an update with a delayed
+        # actor loss has its own), each sum one tensor: a step adds to it with one op whatever the number of names
+        self._statistic_sums: dict[tuple[str, ...], th.Tensor] = {}
+        self._statistic_counts: dict[tuple[str, ...], int] = {}
         self._first_bad_update = th.full((), -1, dtype=th.long, device=self.device)
         self._bad_quantity = th.zeros((), dtype=th.long, device=self.device)
         # Statistics of the current update that a layer above adds, by their full logger key ("rlad/weight_mean")
@@ -323,21 +325,31 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         """
         q_statistics = {} if q_values is None else {"mean_q": q_values.mean()}
         statistics = {**losses, **q_statistics, **self._layer_statistics}
-        detached = {name: value.detach() for name, value in statistics.items()}
-        for name, value in detached.items():
-            self._statistic_sums[name] = self._statistic_sums.get(name, 0.0) + value
-            self._statistic_counts[name] = self._statistic_counts.get(name, 0) + 1
-        checks = [~th.isfinite(detached[name]) for name in losses]
+        names = tuple(statistics)
+        values = th.stack(tuple(statistics.values())).detach()
+        total = self._statistic_sums.get(names)
+        self._statistic_sums[names] = values if total is None else total + values
+        self._statistic_counts[names] = self._statistic_counts.get(names, 0) + 1
+        bad = ~th.isfinite(values[: len(losses)])
         if q_values is not None:
-            checks.append(q_values.detach().abs().max() > self.max_abs_q)
-        bad = th.stack(checks)
-        # The codes list the Q check last, so they line up with the checks with or without it.
-        quantity = th.where(bad.any(), self._divergence_codes_of(tuple(losses))[bad.int().argmax()], 0)
+            bad = th.cat((bad, (q_values.detach().abs().amax() > self.max_abs_q).unsqueeze(0)))
+        # The codes list the Q check last, so they line up with the checks with or without it; 0 where one passed.
+        quantity = (self._divergence_codes_of(tuple(losses))[: len(bad)] * bad)[bad.int().argmax()]
         is_first = (self._first_bad_update < 0) & (quantity > 0)
         self._first_bad_update = th.where(is_first, self._n_updates, self._first_bad_update)
         self._bad_quantity = th.where(is_first, quantity, self._bad_quantity)
         if self._n_updates % self.divergence_check_interval == 0:
             self.check_divergence()
+
+    def update_statistics(self) -> dict[str, float]:
+        """:return: The mean of each statistic over the updates recorded since the last ``dump_logs()`` (one host sync)"""
+        sums: dict[str, float] = {}
+        counts: dict[str, int] = {}
+        for names, total in self._statistic_sums.items():
+            for name, value in zip(names, total.tolist(), strict=True):
+                sums[name] = sums.get(name, 0.0) + value
+                counts[name] = counts.get(name, 0) + self._statistic_counts[names]
+        return {name: total / counts[name] for name, total in sums.items()}
 
     def _divergence_codes_of(self, loss_names: tuple[str, ...]) -> th.Tensor:
         """
@@ -363,9 +375,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             )
 
     def dump_logs(self) -> None:
-        for name, total in self._statistic_sums.items():
-            key = name if "/" in name else f"train/{name}"
-            self.logger.record(key, float(total) / self._statistic_counts[name])
+        for name, mean in self.update_statistics().items():
+            self.logger.record(name if "/" in name else f"train/{name}", mean)
         self._statistic_sums = {}
         self._statistic_counts = {}
         super().dump_logs()
