@@ -185,7 +185,7 @@ def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineRep
         kwargs.update(BEAR_SETTINGS)
     if algo is RLADCrossQ:
         kwargs["policy_delay"] = 2  # two actor updates in 5 steps: the second one past the batch renorm's warm-up
-    extra = {RLADTQC: {"n_quantiles": 5}, RLADCrossQ: {"renorm_warmup_steps": 0}}
+    extra: dict[type, dict[str, Any]] = {RLADTQC: {"n_quantiles": 5}, RLADCrossQ: {"renorm_warmup_steps": 0}}
     net = small_net(**extra.get(algo, {}))
     settings = {"batch_size": 64, "seed": 0, "device": "cpu", "policy_kwargs": net, **kwargs}
     eager = algo("MlpPolicy", dataset=pendulum, compile_update=False, **settings)
