@@ -164,7 +164,7 @@ def test_delayed_actor_loss_is_logged_over_its_own_updates(
     model.record_update({"critic_loss": th.tensor(1.0)}, th.ones(4, 2))
     model.record_update({"critic_loss": th.tensor(3.0), "actor_loss": th.tensor(-2.0)}, th.full((4, 2), 3.0))
     model.record_update({"critic_loss": th.tensor(5.0)}, th.ones(4, 2))
-    assert model.update_statistics() == {"critic_loss": 3.0, "mean_q": 5 / 3, "actor_loss": -2.0}
+    assert model.update_statistics() == {"critic_loss": 3.0, "abs_q_max": 5 / 3, "mean_q": 5 / 3, "actor_loss": -2.0}
     model.dump_logs()
 
     # A loss that only delayed updates have is named right when it is the one that diverges.

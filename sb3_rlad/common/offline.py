@@ -37,6 +37,8 @@ ONLINE_ONLY_KWARGS = ("learning_starts", "train_freq", "gradient_steps", "buffer
 # compile_update="auto" compiles the update for a learn() call of at least this many gradient steps: compiling one
 # graph took 15-47 s without a cache on one CPU thread and saves about 4 ms a step (SAC, batch 256, 256x256)
 COMPILE_MIN_STEPS = 20_000
+# The first bad update of a check that never failed
+NEVER = th.iinfo(th.long).max
 
 
 class DivergenceError(RuntimeError):
@@ -305,41 +307,53 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         # actor loss has its own), each sum one tensor: a step adds to it with one op whatever the number of names
         self._statistic_sums: dict[tuple[str, ...], th.Tensor] = {}
         self._statistic_counts: dict[tuple[str, ...], int] = {}
-        self._first_bad_update = th.full((), -1, dtype=th.long, device=self.device)
-        self._bad_quantity = th.zeros((), dtype=th.long, device=self.device)
+        # By an update's checks (its loss names, and whether it has Q-values): the label of each check (each loss is
+        # finite, then the largest |Q| is below max_abs_q), its bound, and the first update that failed it (NEVER: none)
+        self._check_labels: dict[tuple[tuple[str, ...], bool], list[str]] = {}
+        self._check_bounds: dict[tuple[tuple[str, ...], bool], th.Tensor] = {}
+        self._first_bad_updates: dict[tuple[tuple[str, ...], bool], th.Tensor] = {}
         # Statistics of the current update that a layer above adds, by their full logger key ("rlad/weight_mean")
         self._layer_statistics: dict[str, th.Tensor] = {}
-        # Divergence code 1 + i names label i; the codes of an update's checks, by its loss names
-        self._divergence_labels: list[str] = []
-        self._divergence_codes: dict[tuple[str, ...], th.Tensor] = {}
 
     def record_update(self, losses: dict[str, th.Tensor], q_values: th.Tensor | None) -> None:
         """
-        Accumulate one update's statistics (logged at the next ``dump_logs()``) and watch for divergence.
-        Called once per gradient step, after ``_n_updates`` counts it. A loss that only some updates
-        have (a delayed actor update) is averaged over those updates.
+        Accumulate one update's statistics (logged at the next ``dump_logs()``) and watch for divergence, in a
+        dozen tensor ops and no host sync. Called once per gradient step, after ``_n_updates`` counts it. A loss
+        that only some updates have (a delayed actor update) is averaged over those updates.
 
         :param losses: 0-d loss tensors by name (``critic_loss``, ``actor_loss``, ...), logged as ``train/<name>``
-        :param q_values: The critic's Q-values of the batch's (s, a); None for an algorithm without a critic
-            (BC): no ``mean_q`` and no Q bound check
+        :param q_values: The critic's Q-values of the batch's (s, a), logged as ``train/abs_q_max`` (the batch's
+            largest ``|Q|``, which must stay below ``max_abs_q``) and ``train/mean_q``; None for an algorithm
+            without a critic (BC)
         """
-        q_statistics = {} if q_values is None else {"mean_q": q_values.mean()}
+        q_statistics = {} if q_values is None else {"abs_q_max": q_values.abs().amax(), "mean_q": q_values.mean()}
         statistics = {**losses, **q_statistics, **self._layer_statistics}
         names = tuple(statistics)
         values = th.stack(tuple(statistics.values())).detach()
         total = self._statistic_sums.get(names)
         self._statistic_sums[names] = values if total is None else total + values
         self._statistic_counts[names] = self._statistic_counts.get(names, 0) + 1
-        bad = ~th.isfinite(values[: len(losses)])
-        if q_values is not None:
-            bad = th.cat((bad, (q_values.detach().abs().amax() > self.max_abs_q).unsqueeze(0)))
-        # The codes list the Q check last, so they line up with the checks with or without it; 0 where one passed.
-        quantity = (self._divergence_codes_of(tuple(losses))[: len(bad)] * bad)[bad.int().argmax()]
-        is_first = (self._first_bad_update < 0) & (quantity > 0)
-        self._first_bad_update = th.where(is_first, self._n_updates, self._first_bad_update)
-        self._bad_quantity = th.where(is_first, quantity, self._bad_quantity)
+        checks = (tuple(losses), q_values is not None)
+        bounds = self._check_bounds.get(checks)
+        if bounds is None:
+            bounds = self._add_checks(checks)
+        # |x| < inf fails for inf and NaN: one comparison checks the losses' finiteness and the Q bound
+        bad = ~(values[: len(bounds)].abs() < bounds)
+        first_bad = th.minimum(self._first_bad_updates[checks], th.where(bad, self._n_updates, NEVER))
+        self._first_bad_updates[checks] = first_bad
         if self._n_updates % self.divergence_check_interval == 0:
             self.check_divergence()
+
+    def _add_checks(self, checks: tuple[tuple[str, ...], bool]) -> th.Tensor:
+        """:return: The bounds of the checks of an update with these loss names (and Q-values or not), set up"""
+        loss_names, has_q_values = checks
+        self._check_labels[checks] = [f"{name} is not finite" for name in loss_names]
+        if has_q_values:
+            self._check_labels[checks].append(f"a Q-value exceeds max_abs_q={self.max_abs_q:g} in magnitude")
+        bounds = [th.inf] * len(loss_names) + [self.max_abs_q] * has_q_values
+        self._check_bounds[checks] = th.tensor(bounds, device=self.device)
+        self._first_bad_updates[checks] = th.full((len(bounds),), NEVER, dtype=th.long, device=self.device)
+        return self._check_bounds[checks]
 
     def update_statistics(self) -> dict[str, float]:
         """:return: The mean of each statistic over the updates recorded since the last ``dump_logs()`` (one host sync)"""
@@ -351,27 +365,19 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
                 counts[name] = counts.get(name, 0) + self._statistic_counts[names]
         return {name: total / counts[name] for name, total in sums.items()}
 
-    def _divergence_codes_of(self, loss_names: tuple[str, ...]) -> th.Tensor:
-        """
-        :param loss_names: The losses of an update
-        :return: The divergence codes of its checks: each loss is finite, then ``|Q|`` is within max_abs_q
-        """
-        codes = self._divergence_codes.get(loss_names)
-        if codes is None:
-            labels = [f"{name} is not finite" for name in loss_names]
-            labels.append(f"a Q-value exceeds max_abs_q={self.max_abs_q:g} in magnitude")
-            self._divergence_labels.extend(label for label in labels if label not in self._divergence_labels)
-            codes = th.tensor([1 + self._divergence_labels.index(label) for label in labels], device=self.device)
-            self._divergence_codes[loss_names] = codes
-        return codes
-
     def check_divergence(self) -> None:
         """Raise a :class:`DivergenceError` naming the update and the quantity if training diverged."""
-        first_bad = int(self._first_bad_update)
-        if first_bad >= 0:
+        failed = [
+            (update, check, labels)
+            for checks, labels in self._check_labels.items()
+            for check, update in enumerate(self._first_bad_updates[checks].tolist())
+            if update != NEVER
+        ]
+        if failed:
+            update, check, labels = min(failed)  # the first bad update; its first failed check
             raise DivergenceError(
-                f"{type(self).__name__} diverged at gradient step {first_bad}: "
-                f"{self._divergence_labels[int(self._bad_quantity) - 1]}; the last saved checkpoint is the last good model"
+                f"{type(self).__name__} diverged at gradient step {update}: {labels[check]}; "
+                "the last saved checkpoint is the last good model"
             )
 
     def dump_logs(self) -> None:
@@ -390,11 +396,10 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             "_adam_tensors",
             "_statistic_sums",
             "_statistic_counts",
-            "_first_bad_update",
-            "_bad_quantity",
+            "_check_labels",
+            "_check_bounds",
+            "_first_bad_updates",
             "_layer_statistics",
-            "_divergence_labels",
-            "_divergence_codes",
         ]
 
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
