@@ -14,6 +14,7 @@ warm one). Writes ``benchmarks/results/throughput_<threads>threads.json``.
 
 import argparse
 import json
+import re
 import resource
 import statistics
 import time
@@ -186,7 +187,8 @@ def main() -> None:
         "rows": rows,
     }
     RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"throughput_{args.threads}threads{'' if args.only is None else '_' + args.only.replace(' ', '_')}.json"
+    only_slug = "" if args.only is None else "_" + re.sub(r"\W+", "_", args.only).strip("_")
+    path = RESULTS / f"throughput_{args.threads}threads{only_slug}.json"
     write_text(path, json.dumps(result, indent=2))
 
     print(f"{buffer.dataset_name}, batch {BATCH_SIZE}, 256x256, {args.threads} torch thread(s), median of {args.repeats}")
