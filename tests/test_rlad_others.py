@@ -165,6 +165,12 @@ def test_delayed_actor_loss_is_logged_over_its_own_updates(
     model.record_update({"critic_loss": th.tensor(3.0), "actor_loss": th.tensor(-2.0)}, th.full((4, 2), 3.0))
     model.record_update({"critic_loss": th.tensor(5.0)}, th.ones(4, 2))
     assert model.update_statistics() == {"critic_loss": 3.0, "abs_q_max": 5 / 3, "mean_q": 5 / 3, "actor_loss": -2.0}
+
+    # The sums are float64: 5,000 updates of a constant read back as the constant, not with float32's drift
+    model._reset_update_statistics()
+    for _ in range(5_000):
+        model.record_update({"critic_loss": th.tensor(0.05)}, None)
+    assert model.update_statistics()["critic_loss"] == pytest.approx(0.05, rel=1e-7)
     model.dump_logs()
 
     # A loss that only delayed updates have is named right when it is the one that diverges.

@@ -307,6 +307,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         # actor loss has its own), each sum one tensor: a step adds to it with one op whatever the number of names
         self._statistic_sums: dict[tuple[str, ...], th.Tensor] = {}
         self._statistic_counts: dict[tuple[str, ...], int] = {}
+        # A float32 sum of a few thousand updates drifts in its fifth digit (a fixed ent_coef of 0.05 read 0.050002)
+        self._statistic_dtype = th.float32 if self.device.type == "mps" else th.float64
         # By an update's checks (its loss names, and whether it has Q-values): the label of each check (each loss is
         # finite, then the largest |Q| is below max_abs_q), its bound, and the first update that failed it (NEVER: none)
         self._check_labels: dict[tuple[tuple[str, ...], bool], list[str]] = {}
@@ -331,7 +333,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         names = tuple(statistics)
         values = th.stack(tuple(statistics.values())).detach()
         total = self._statistic_sums.get(names)
-        self._statistic_sums[names] = values if total is None else total + values
+        self._statistic_sums[names] = values.to(self._statistic_dtype) if total is None else total + values
         self._statistic_counts[names] = self._statistic_counts.get(names, 0) + 1
         checks = (tuple(losses), q_values is not None)
         bounds = self._check_bounds.get(checks)
@@ -396,6 +398,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             "_adam_tensors",
             "_statistic_sums",
             "_statistic_counts",
+            "_statistic_dtype",
             "_check_labels",
             "_check_bounds",
             "_first_bad_updates",
