@@ -35,6 +35,8 @@ TINY_BUDGET: dict[str, int] = {
     "OOD_MC_SAMPLES": 5,
     "N_PAIRS": 500,
     "TSNE_PAIRS": 60,
+    # 05_finetuning
+    "FINETUNE_STEPS": 400,  # two Pendulum episodes: one logger dump in each finetune() call
 }
 CELL_TIMEOUT = 180
 
@@ -148,11 +150,28 @@ def check_q_values(result: dict[str, Any]) -> None:
     assert result["tsne_sets"]["D"] == TINY_BUDGET["TSNE_PAIRS"]
 
 
+def check_finetuning(result: dict[str, Any]) -> None:
+    offline, online = TINY_BUDGET["GRADIENT_STEPS"], TINY_BUDGET["FINETUNE_STEPS"]
+    # Exactly FINETUNE_STEPS environment steps in two calls around a save and a load, counted on from the offline phase
+    assert result["finetune_start"] == offline
+    assert result["online_timesteps"] == online and result["num_timesteps"] == offline + online
+    assert result["online_size"] == online and result["same_buffer_after_load"]
+    # One callback across both phases: every GRADIENT_STEPS // 5 gradient steps, then every FINETUNE_STEPS // 6 calls
+    online_eval_freq = online // 6
+    expected = [offline // 5 * k for k in range(1, 6)]
+    expected += [step for step in range(offline + 1, offline + online + 1) if step % online_eval_freq == 0]
+    assert result["evaluated_at"] == expected
+    assert result["evaluated_online_at"] == [max(step - offline, 0) for step in expected]
+    assert all(map(math.isfinite, result["mean_q"])) and len(result["mean_q"]) > offline
+    assert result["penalty_actor_z"] != [0.0] * len(result["penalty_actor_z"])
+
+
 SUMMARY_CHECKS: dict[str, Callable[[dict[str, Any]], None]] = {
     "01_quickstart": check_quickstart,
     "02_detectors": check_detectors,
     "03_q_values": check_q_values,
     "04_extending": check_extending,
+    "05_finetuning": check_finetuning,
 }
 
 
