@@ -1,5 +1,6 @@
 """Offline-to-online fine-tuning: finetune(), the mixed replay buffer, the RLAD terms online, save and resume."""
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -227,6 +228,24 @@ def test_online_transitions_of_another_dataset_are_refused(tmp_path: Path) -> No
     other.dataset.dataset_name = "another"
     with pytest.raises(ValueError, match=r"online.pt was collected beside arrays, not another"):
         other.load_replay_buffer(tmp_path / "online.pt")
+
+
+@pytest.mark.parametrize(
+    ("entry", "value", "message"),
+    [
+        ("transitions", [[0.0]], "its 'transitions' entry is list, not Tensor"),
+        ("buffer_size", None, "its 'buffer_size' entry is NoneType, not int"),
+        ("pos", 1_000, "position 1000 lies outside its buffer of 64 rows"),
+    ],
+)
+def test_a_malformed_online_transitions_file_is_refused(tmp_path: Path, entry: str, value: Any, message: str) -> None:
+    model = make(OfflineSAC, bandit_dataset(noise=0.5, n=100), batch_size=16)
+    model.finetune(4, buffer_size=64)
+    model.save_replay_buffer(tmp_path / "online.pt")
+    state = th.load(tmp_path / "online.pt", weights_only=True)
+    th.save({**state, entry: value}, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match=re.escape(f"bad.pt: {message}")):
+        model.load_replay_buffer(tmp_path / "bad.pt")
 
 
 # The command line

@@ -13,6 +13,15 @@ from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 
 FILE_FORMAT = "sb3_rlad.online_transitions"
+# The entries of a saved file and their types, checked before any is used
+STATE_TYPES: dict[str, type] = {
+    "dataset_name": str,
+    "transitions": th.Tensor,
+    "buffer_size": int,
+    "pos": int,
+    "full": bool,
+    "offline_fraction": float,
+}
 
 
 class MixedReplayBuffer(ReplayBuffer):
@@ -140,9 +149,14 @@ class MixedReplayBuffer(ReplayBuffer):
             raise ValueError(f"{path} is not an online-transitions file: {error}") from error
         if not (isinstance(state, dict) and state.get("format") == FILE_FORMAT):
             raise ValueError(f"{path} is not an online-transitions file (no {FILE_FORMAT!r} format entry)")
+        for key, kind in STATE_TYPES.items():
+            if not isinstance(state.get(key), kind):
+                raise ValueError(f"{path}: its {key!r} entry is {type(state.get(key)).__name__}, not {kind.__name__}")
         if state["dataset_name"] != dataset.dataset_name:
             raise ValueError(f"{path} was collected beside {state['dataset_name']}, not {dataset.dataset_name}")
-        transitions, buffer_size = state["transitions"], int(state["buffer_size"])
+        transitions, buffer_size = state["transitions"], state["buffer_size"]
+        if not 0 <= state["pos"] < buffer_size:
+            raise ValueError(f"{path}: position {state['pos']} lies outside its buffer of {buffer_size} rows")
         if transitions.ndim != 2 or transitions.shape[1] != dataset.row_width or len(transitions) > buffer_size:
             raise ValueError(
                 f"{path}: transitions of shape {tuple(transitions.shape)} do not fit a buffer of {buffer_size} rows "
@@ -153,5 +167,5 @@ class MixedReplayBuffer(ReplayBuffer):
         buffer = cls(dataset, buffer_size, float(state["offline_fraction"]), n_envs)
         buffer._online[: len(transitions)] = transitions.to(buffer.device)
         buffer.full = bool(state["full"]) and len(transitions) == buffer_size
-        buffer.pos = int(state["pos"]) % buffer_size
+        buffer.pos = state["pos"]
         return buffer
