@@ -5,7 +5,8 @@ data, and how does it compare with learning online from scratch?
 Usage::
 
     MINARI_DATASETS_PATH=/path/to/datasets python benchmarks/finetune.py [--seeds 0-2] [--offline-steps 30000] \\
-        [--online-steps 30000] [--datasets ...] [--rows rlad_sac,sac,iql,sac_scratch] [--max-workers 2]
+        [--online-steps 30000] [--datasets ...] [--rows rlad_sac,sac,iql,sac_scratch] [--max-workers 2] \\
+        [--aggregate-only]
 
 Rows: the recommended RLAD setting (``rlad_sac``), offline SAC (``sac``: the naive continuation) and IQL, each
 trained offline for ``--offline-steps`` gradient steps and then fine-tuned for ``--online-steps`` environment
@@ -54,6 +55,8 @@ def run_grids(args: argparse.Namespace) -> pd.DataFrame:
     # Checkpoints every 10k steps: an interrupted run (offline phase and fine-tuning) resumes from the last one
     shared = ["--datasets", args.datasets, "--eval-freq", str(args.eval_freq), "--eval-episodes", "10", "--save-freq", "10000",
               "--max-workers", str(args.max_workers), "--finetune-steps", str(args.online_steps)]  # fmt: skip
+    if args.aggregate_only:
+        rows = []
     finetuned = [row for row in FINETUNED.split(",") if row in rows]
     grids = {  # folder: (the grid's arguments, its algorithms to run now)
         args.results / "offline_then_online": (["--algos", FINETUNED, "-n", str(args.offline_steps)], finetuned),
@@ -142,6 +145,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--eval-freq", type=int, default=2500, help="steps between evaluations (default 2,500)")
     parser.add_argument("--dip-window", type=int, default=10_000, help="online steps of the dip measure (default 10k)")
     parser.add_argument("--max-workers", type=int, default=2, help="runs at a time (default 2)")
+    parser.add_argument(
+        "--aggregate-only", action="store_true", help="write the table and figure of the finished runs, start none"
+    )
     parser.add_argument("-f", "--results", type=Path, default=RESULTS, help=f"results folder (default {RESULTS})")
     args = parser.parse_args(argv)
     runs = run_grids(args)
