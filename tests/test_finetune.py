@@ -314,7 +314,7 @@ def test_an_interrupted_fine_tuning_resumes_from_its_checkpoint_with_its_online_
     assert model.online_timesteps == 200 and model.num_timesteps == 400
 
 
-def test_a_trained_agent_is_fine_tuned_only(tmp_path: Path, pendulum: None) -> None:
+def test_a_trained_agent_is_fine_tuned_only(tmp_path: Path, pendulum: None, capsys: pytest.CaptureFixture) -> None:
     first = train.main(_cli(tmp_path))
     argv = _without_conf(_cli(tmp_path, "-i", str(first / f"{SLUG}.zip"), "--finetune-steps", "100"))
     at = argv.index("-n")
@@ -325,6 +325,12 @@ def test_a_trained_agent_is_fine_tuned_only(tmp_path: Path, pendulum: None) -> N
     folder = train.main(argv)
     model = OfflineSAC.load(folder / f"{SLUG}.zip", device="cpu")
     assert (model.finetune_start, model.online_timesteps) == (400, 100)
+    # -params may set the fine-tuning's arguments, and only those
+    folder = train.main([*argv[:at], *argv[at + 2 :], "-params", "finetune_kwargs:dict(offline_fraction=0.0)"])
+    assert yaml.safe_load((folder / "config.yml").read_text())["finetune_kwargs"] == {"offline_fraction": 0.0}
+    with pytest.raises(SystemExit):
+        train.main([*argv, "-params", "batch_size:32"])
+    assert "-params can only set finetune_kwargs (the arguments of its fine-tuning), not batch_size" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

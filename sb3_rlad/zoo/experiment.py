@@ -79,9 +79,14 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
     :return: The run's fully resolved hyperparameters: the zoo entry, ``-params``, the offline flags and the seed
     """
     overrides = dict(args.hyperparams or {})
-    if args.trained_agent and (args.hyperparams or args.conf_file):
+    agent_keys = sorted(set(overrides) - {"finetune_kwargs"})
+    continued = "-i/--trained-agent continues an agent with its own hyperparameters"
+    if args.trained_agent and args.conf_file:
+        raise ConfigError(f"{continued}: -conf cannot be used")
+    if args.trained_agent and agent_keys:
         raise ConfigError(
-            "-i/--trained-agent continues an agent with its own hyperparameters: -params and -conf cannot be used"
+            f"{continued}: -params can only set finetune_kwargs (the arguments of its fine-tuning), "
+            f"not {', '.join(agent_keys)}"
         )
     if args.n_timesteps == 0 or args.n_timesteps < -1:
         raise ConfigError(
