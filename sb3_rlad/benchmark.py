@@ -20,6 +20,7 @@ same as the local backend's.
 import argparse
 import importlib.util
 import itertools
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -152,16 +153,18 @@ def execute(args: argparse.Namespace, jobs: Sequence[Job], display: Display) -> 
 
 def write_results(runs: pd.DataFrame, folder: Path) -> pd.DataFrame:
     """
-    Write ``runs.csv``, ``summary.csv``, ``summary.md``, ``diagnostics.md``, ``learning_curves.png`` and
-    ``diagnostics.png`` (the mean Q and entropy coefficient curves of every run).
+    Write ``runs.csv`` (each run's folder relative to the grid's log folder, so that the results move with it),
+    ``summary.csv``, ``summary.md``, ``diagnostics.md``, ``learning_curves.png`` and ``diagnostics.png`` (the mean Q
+    and entropy coefficient curves of every run).
 
     :param runs: Output of :func:`run_table`
-    :param folder: Output folder
+    :param folder: Output folder, in the grid's log folder
     :return: The summary table
     """
     folder.mkdir(parents=True, exist_ok=True)
     summary = summary_table(runs)
-    write_text(folder / "runs.csv", runs.to_csv(index=False))
+    relative = [os.path.relpath(run_folder, folder.parent) for run_folder in runs["folder"]]
+    write_text(folder / "runs.csv", runs.assign(folder=relative).to_csv(index=False))
     write_text(folder / "summary.csv", summary.to_csv(index=False))
     write_text(folder / "summary.md", markdown_table(summary))
     write_text(folder / "diagnostics.md", diagnostics_table(runs))

@@ -83,7 +83,7 @@ def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: 
     # The diagnostics are each run's last logged mean Q and entropy coefficient
     runs = pd.read_csv(output / "runs.csv")
     for run in runs.itertuples():
-        progress = pd.read_csv(Path(run.folder) / "progress.csv")
+        progress = pd.read_csv(logs / run.folder / "progress.csv")  # relative to the grid's log folder
         assert run.final_mean_q == pytest.approx(progress["train/mean_q"].dropna().iloc[-1])
         assert run.final_ent_coef == pytest.approx(progress["train/ent_coef"].dropna().iloc[-1])
     assert f"| {runs['final_mean_q'][runs['algo'] == 'sac'].mean():.4g} |" in (output / "diagnostics.md").read_text()
