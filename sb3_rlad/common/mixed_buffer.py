@@ -164,8 +164,8 @@ class MixedReplayBuffer(ReplayBuffer):
             )
         if not th.isfinite(transitions).all():
             raise ValueError(f"{path}: the transitions hold NaN or inf")
-        buffer = cls(dataset, buffer_size, float(state["offline_fraction"]), n_envs)
+        buffer = cls(dataset, buffer_size, state["offline_fraction"], n_envs)
         buffer._online[: len(transitions)] = transitions.to(buffer.device)
-        buffer.full = bool(state["full"]) and len(transitions) == buffer_size
+        buffer.full = state["full"] and len(transitions) == buffer_size
         buffer.pos = state["pos"]
         return buffer
