@@ -5,7 +5,8 @@ Run a grid of offline runs (algorithms x datasets x seeds) and aggregate it into
 
 Each run is ``python -m sb3_rlad.train`` with the D4RL protocol (evaluation every ``--eval-freq`` steps,
 ``--eval-episodes`` deterministic episodes, ``zoo_configs/<algo>.yml``). A run already finished with
-the same hyperparameters and seed is skipped; a crashed run is retried once (it resumes from its last
+the same hyperparameters and seed is skipped (checked again when its turn comes, so that a run another invocation
+finished meanwhile is not run twice); a crashed run is retried once (it resumes from its last
 checkpoint); ``--aggregate-only`` starts no run and makes the table of the finished ones. The normalized
 scores (last and best evaluation, mean +- std over seeds, per dataset and averaged) are written to
 ``<log-folder>/benchmark/``: ``runs.csv``, ``summary.csv``, ``summary.md`` and ``learning_curves.png``, with the
@@ -24,6 +25,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -121,6 +123,23 @@ def train_argv(args: argparse.Namespace, algo: str, dataset: str, seed: int) -> 
     return argv
 
 
+def resolve_run(argv: Sequence[str]) -> tuple[dict[str, Any], Path | None]:
+    """
+    :param argv: Arguments of ``python -m sb3_rlad.train``
+    :return: The run's resolved hyperparameters, and its finished run folder (None while there is none)
+    """
+    train_args = train.make_parser().parse_args(argv)
+    hyperparams = run_hyperparams(train_args)
+    evaluation = {"eval_freq": train_args.eval_freq, "eval_episodes": train_args.eval_episodes}
+    algo_folder = Path(train_args.log_folder) / train_args.algo
+    return hyperparams, find_run(algo_folder, run_slug(train_args.env), hyperparams, arguments=evaluation)
+
+
+def finished_run(job: Job) -> Path | None:
+    """:return: The folder of ``job`` if another invocation finished it since the plan was made, else None"""
+    return resolve_run(job.argv)[1]
+
+
 def plan(args: argparse.Namespace) -> tuple[list[Job], list[tuple[str, str, int, Path]]]:
     """
     :param args: Parsed arguments
@@ -133,9 +152,7 @@ def plan(args: argparse.Namespace) -> tuple[list[Job], list[tuple[str, str, int,
         if algo not in ALGOS:
             raise ConfigError(f"Unknown algorithm {algo!r}; registered: {sorted(ALGOS)}")
         argv = train_argv(args, algo, dataset, seed)
-        hyperparams = run_hyperparams(train.make_parser().parse_args(argv))
-        evaluation = {"eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes}
-        folder = find_run(Path(args.log_folder) / algo, run_slug(dataset), hyperparams, arguments=evaluation)
+        hyperparams, folder = resolve_run(argv)
         if folder is None:
             todo.append(Job(algo, dataset, seed, hyperparams["n_timesteps"], tuple(argv)))
         else:
@@ -147,8 +164,9 @@ def execute(args: argparse.Namespace, jobs: Sequence[Job], display: Display) -> 
     """:return: The outcomes of the jobs on the chosen backend"""
     log_dir = Path(args.log_folder) / "benchmark" / "logs"
     if args.backend == "ray":
-        return run_ray(jobs, args.max_workers, log_dir, display, args.ray_address, gpu=args.device != "cpu")
-    return run_local(jobs, args.max_workers, log_dir, display)
+        gpu = args.device != "cpu"
+        return run_ray(jobs, args.max_workers, log_dir, display, finished_run, args.ray_address, gpu=gpu)
+    return run_local(jobs, args.max_workers, log_dir, display, finished_run)
 
 
 def write_results(runs: pd.DataFrame, folder: Path) -> pd.DataFrame:

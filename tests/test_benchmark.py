@@ -156,3 +156,19 @@ def test_a_finished_run_with_other_evaluation_settings_is_not_reused(tmp_path: P
     assert find_run(tmp_path / "sac", SLUG, hyperparams, arguments={"eval_freq": 100, "eval_episodes": 2}) == folder
     assert find_run(tmp_path / "sac", SLUG, hyperparams, arguments={"eval_freq": 100, "eval_episodes": 10}) is None
     assert find_run(tmp_path / "sac", SLUG, {**hyperparams, "seed": 1}) is None
+
+
+def test_a_run_finished_by_another_invocation_since_the_plan_is_not_run_again(confs: Path, tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    argv = [*bench_args(confs, logs), "--algos", "sac", "--seeds", "0"]
+    args = benchmark.make_parser().parse_args(argv)
+    stale_jobs, finished = benchmark.plan(args)
+    assert len(stale_jobs) == 1 and finished == []
+    benchmark.main(argv)  # another invocation runs it meanwhile
+    (folder,) = list_runs(logs / "sac", SLUG)
+    (logs / "benchmark" / "logs" / stale_jobs[0].log_name).unlink()
+    with Display(len(stale_jobs), 0) as display:
+        (outcome,) = benchmark.execute(args, stale_jobs, display)
+    assert outcome.folder == folder and outcome.attempts == 0
+    assert list_runs(logs / "sac", SLUG) == [folder] and list_runs(logs / "sac", SLUG, partial=True) == []
+    assert not (logs / "benchmark" / "logs" / stale_jobs[0].log_name).exists()  # no train process was started

@@ -10,7 +10,7 @@ import re
 import subprocess
 import sys
 import threading
-from collections.abc import Generator, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,6 +96,7 @@ class Evaluated:
 
 
 Event = Started | Evaluated | Outcome
+FinishedRun = Callable[[Job], Path | None]
 
 
 class Display:
@@ -138,7 +139,10 @@ class Display:
                 self.progress.update(self._tasks[job], completed=event.step, description=f"{job.name}: score {event.score}")
             else:
                 self.outcomes[job] = event
-                status = f"done in {event.folder}" if event.folder else f"FAILED after {event.attempts} attempts"
+                if event.folder is None:
+                    status = f"FAILED after {event.attempts} attempts"
+                else:
+                    status = f"{'done' if event.attempts else 'already finished'} in {event.folder}"
                 self.progress.console.print(f"{job.name}: {status}", soft_wrap=True)
                 task = self._tasks.pop(job, None)
                 if task is not None:
@@ -170,15 +174,20 @@ def _attempt(job: Job, log_file: Path) -> Generator[Evaluated, None, tuple[Path 
     return (folder if process.returncode == 0 else None), "".join(tail)
 
 
-def run_job(job: Job, log_dir: Path) -> Iterator[Event]:
+def run_job(job: Job, log_dir: Path, finished_run: FinishedRun) -> Iterator[Event]:
     """
-    Run one job, retrying it once when it crashes (the retry resumes from its last checkpoint).
-    It runs where the backend puts it (a thread, a Ray task); its events go to the :class:`Display`.
+    Run one job, retrying it once when it crashes (the retry resumes from its last checkpoint), unless it was
+    finished meanwhile (by another invocation over the same runs). It runs where the backend puts it (a thread, a
+    Ray task); its events go to the :class:`Display`.
 
     :param job: The run
     :param log_dir: Folder of the runs' output logs
-    :return: Its events, the last one its :class:`Outcome`
+    :param finished_run: The folder of the job's finished run, or None
+    :return: Its events, the last one its :class:`Outcome` (``attempts=0`` when it was already finished)
     """
+    if (done := finished_run(job)) is not None:
+        yield Outcome(job, done, attempts=0)
+        return
     error = ""
     for attempt in range(1, ATTEMPTS + 1):
         yield Started(job, attempt)
@@ -189,12 +198,14 @@ def run_job(job: Job, log_dir: Path) -> Iterator[Event]:
     yield Outcome(job, None, ATTEMPTS, error)
 
 
-def _run_local_job(job: Job, log_dir: Path, display: Display) -> None:
-    for event in run_job(job, log_dir):
+def _run_local_job(job: Job, log_dir: Path, display: Display, finished_run: FinishedRun) -> None:
+    for event in run_job(job, log_dir, finished_run):
         display.show(event)
 
 
-def run_local(jobs: Sequence[Job], max_workers: int, log_dir: Path, display: Display) -> list[Outcome]:
+def run_local(
+    jobs: Sequence[Job], max_workers: int, log_dir: Path, display: Display, finished_run: FinishedRun
+) -> list[Outcome]:
     """
     Run the jobs as ``python -m sb3_rlad.train`` subprocesses, ``max_workers`` at a time (one torch thread each).
 
@@ -202,16 +213,23 @@ def run_local(jobs: Sequence[Job], max_workers: int, log_dir: Path, display: Dis
     :param max_workers: Runs at a time
     :param log_dir: Folder of the runs' output logs
     :param display: Progress display
+    :param finished_run: The folder of a job's finished run, or None; asked when the job's turn comes
     :return: The outcomes, in the order of ``jobs``
     """
     log_dir.mkdir(parents=True, exist_ok=True)
     with ThreadPoolExecutor(max_workers=max_workers) as executor:
-        list(executor.map(lambda job: _run_local_job(job, log_dir, display), jobs))  # re-raises a thread's error
+        list(executor.map(lambda job: _run_local_job(job, log_dir, display, finished_run), jobs))  # re-raises a thread's error
     return [display.outcomes[job] for job in jobs]
 
 
 def run_ray(
-    jobs: Sequence[Job], max_workers: int, log_dir: Path, display: Display, address: str | None = None, gpu: bool = True
+    jobs: Sequence[Job],
+    max_workers: int,
+    log_dir: Path,
+    display: Display,
+    finished_run: FinishedRun,
+    address: str | None = None,
+    gpu: bool = True,
 ) -> list[Outcome]:
     """
     Run the jobs as Ray tasks of :func:`run_job`, each asking for one CPU and, when the cluster has GPUs and
@@ -222,6 +240,8 @@ def run_ray(
     :param max_workers: CPUs of the local Ray started when ``address`` is None
     :param log_dir: Folder of the runs' output logs (on a cluster: a path every node sees, as the log folder)
     :param display: Progress display
+    :param finished_run: The folder of a job's finished run, or None; asked when the job's turn comes (a module-level
+        function, which Ray sends to its workers by reference)
     :param address: Address of an existing Ray cluster (None: start a local Ray, without dashboard)
     :param gpu: Whether a run may use a GPU (``--device`` is not ``cpu``)
     :return: The outcomes, in the order of ``jobs``
@@ -234,7 +254,7 @@ def run_ray(
     try:
         num_gpus = 1 / max_workers if gpu and ray.cluster_resources().get("GPU", 0) > 0 else 0
         task = ray.remote(num_cpus=1, num_gpus=num_gpus)(run_job)
-        running = [task.remote(job, log_dir) for job in jobs]
+        running = [task.remote(job, log_dir, finished_run) for job in jobs]
         while running:
             ready, running = ray.wait(running)
             events = cast(Iterator["ray.ObjectRef[Event]"], ready[0])  # the ObjectRefGenerator of a job's events
