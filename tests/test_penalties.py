@@ -157,6 +157,9 @@ def test_compiled_update_with_penalties_is_the_eager_update(
     [
         ({"actor_penalty": -0.1}, r"actor_penalty must be a finite number >= 0 \(0 turns the penalty off\), got -0.1"),
         ({"target_penalty": float("nan")}, r"target_penalty must be a finite number >= 0"),
+        ({"target_penalty": "0.1"}, r"target_penalty must be a finite number >= 0 \(0 turns the penalty off\), got '0.1'"),
+        ({"actor_penalty": True}, r"actor_penalty must be a finite number >= 0 \(0 turns the penalty off\), got True"),
+        ({"target_penalty": 1.0, "target_penalty_clip": None}, r"target_penalty_clip must be a finite number > 0, got None"),
         ({"target_penalty": 1.0, "target_penalty_clip": 0.0}, r"target_penalty_clip must be a finite number > 0, got 0.0"),
         ({"detector": "pyod", "actor_penalty": 1.0}, r"PyODDetector has no differentiable score"),
     ],
