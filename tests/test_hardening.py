@@ -14,6 +14,7 @@ import h5py
 import numpy as np
 import pytest
 import test_zoo_cli
+import torch as th
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -53,6 +54,9 @@ def test_a_dataset_without_an_env_says_how_to_give_one() -> None:
         ({"normalize_observations": True, "obs_epsilon": 0.0}, "obs_epsilon must be positive"),
         ({"reward_scale": float("nan")}, "reward_scale must be a finite number, got nan"),
         ({"reward_bias": float("inf")}, "reward_bias must be a finite number, got inf"),
+        ({"reward_scale": True}, "reward_scale must be a finite number, got True"),
+        ({"normalize_observations": "yes"}, "normalize_observations must be True or False, got 'yes'"),
+        ({"normalize_observations": True, "obs_epsilon": "0.1"}, "obs_epsilon must be a finite number, got '0.1'"),
     ],
 )
 def test_dataset_transforms_refuse_numbers_that_make_nan(kwargs: dict[str, Any], message: str) -> None:
@@ -75,6 +79,23 @@ def test_a_diverged_model_is_not_evaluated() -> None:
     with pytest.raises(DivergenceError, match="diverged at gradient step 1: a Q-value exceeds max_abs_q"):
         model.learn(50, callback=evaluation)
     assert evaluation.evaluations_timesteps == []
+
+
+@pytest.mark.parametrize(
+    ("ent_coef", "message"),
+    [
+        (-1.0, r"ent_coef must be a finite number >= 0 \(0: no entropy term\) or 'auto', got -1.0"),
+        (True, r"ent_coef must be a finite number >= 0 \(0: no entropy term\) or 'auto', got True"),
+        (float("nan"), r"ent_coef must be a finite number >= 0 \(0: no entropy term\) or 'auto', got nan"),
+        ("0.05", r"ent_coef must be 'auto', 'auto_<initial value>' or a number >= 0, got '0.05'"),
+    ],
+)
+def test_an_entropy_coefficient_that_cannot_work_is_refused(ent_coef: Any, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        RLADSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", ent_coef=ent_coef)
+    model = RLADSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", ent_coef="auto_0.5",
+                    policy_kwargs=small_net())  # fmt: skip
+    assert float(model.log_ent_coef.detach().exp()) == pytest.approx(0.5)
 
 
 def test_a_batch_size_below_one_is_refused() -> None:

@@ -7,6 +7,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_rlad.common.validation import is_finite_number
+
 
 class TransformOptions(TypedDict, total=False):
     """
@@ -166,9 +168,11 @@ def make_transforms(
         reward_scale = 1000.0 / stats.return_range
     elif isinstance(reward_scale, str):
         raise ValueError(f"reward_scale must be a number or 'return_range', got {reward_scale!r}")
-    for name, value in (("reward_scale", reward_scale), ("reward_bias", reward_bias)):
-        if not np.isfinite(value):
+    for name, value in (("reward_scale", reward_scale), ("reward_bias", reward_bias), ("obs_epsilon", obs_epsilon)):
+        if not is_finite_number(value):
             raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if not isinstance(normalize_observations, (bool, np.bool_)):
+        raise ValueError(f"normalize_observations must be True or False, got {normalize_observations!r}")
     if normalize_observations and not obs_epsilon > 0:
         raise ValueError(
             f"obs_epsilon must be positive (it keeps a constant observation from dividing by 0), got {obs_epsilon!r}"

@@ -5,6 +5,7 @@ from typing import Protocol
 import torch as th
 
 from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.validation import is_finite_number
 
 
 class EntropyRegularized(Protocol):
@@ -14,6 +15,20 @@ class EntropyRegularized(Protocol):
     ent_coef_optimizer: th.optim.Adam | None
     ent_coef_tensor: th.Tensor
     target_entropy: str | float
+
+
+def check_ent_coef(ent_coef: object) -> None:
+    """
+    Refuse an entropy coefficient that SB3 would take but that cannot work: a fixed one that is not a finite
+    number >= 0 (a negative one rewards certainty; 0 drops the entropy term), or a string other than ``"auto"`` / ``"auto_<initial value>"``.
+
+    :param ent_coef: The host's ``ent_coef`` argument
+    """
+    if isinstance(ent_coef, str):
+        if not ent_coef.startswith("auto"):
+            raise ValueError(f"ent_coef must be 'auto', 'auto_<initial value>' or a number >= 0, got {ent_coef!r}")
+    elif not (is_finite_number(ent_coef) and ent_coef >= 0):
+        raise ValueError(f"ent_coef must be a finite number >= 0 (0: no entropy term) or 'auto', got {ent_coef!r}")
 
 
 def current_ent_coef(model: EntropyRegularized) -> th.Tensor:

@@ -20,6 +20,7 @@ from stable_baselines3.common.type_aliases import (
 from stable_baselines3.common.utils import check_for_correct_spaces, get_device, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
+from sb3_rlad.common.entropy import check_ent_coef
 from sb3_rlad.common.env_util import make_env
 from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, unsupported_reason
 from sb3_rlad.common.losses import weighted_mean
@@ -120,6 +121,8 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         batch_size = kwargs.get("batch_size")
         if batch_size is not None and not (isinstance(batch_size, int) and batch_size >= 1):
             raise ValueError(f"batch_size must be a whole number >= 1, got {batch_size!r}")
+        if "ent_coef" in kwargs:
+            check_ent_coef(kwargs["ent_coef"])
         if compile_update not in (True, False, "auto"):
             raise ValueError(f"compile_update must be True, False or 'auto', got {compile_update!r}")
         if compile_update is True and not self.compilable:

@@ -1,7 +1,5 @@
 """RLAD: an anomaly detector's score keeps an offline learner near its data, as loss weights and penalties."""
 
-import math
-import numbers
 import os
 import warnings
 from pathlib import Path
@@ -12,6 +10,7 @@ import torch as th
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.validation import is_finite_number
 from sb3_rlad.detectors import BaseDetector, load_detector, make_detector
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
 from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
@@ -459,15 +458,10 @@ def _is_file(value: str) -> bool:
     return value not in DETECTOR_REGISTRY and (value.endswith(".pt") or os.path.isfile(value))
 
 
-def _is_real(value: object) -> bool:
-    """:return: Whether ``value`` is a finite real number (a bool or a string is not)"""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _check_penalties(actor_penalty: float, target_penalty: float, target_penalty_clip: float) -> None:
     """Refuse penalty strengths that are not finite numbers >= 0, and a clip that is not a finite number > 0."""
     for name, value in (("actor_penalty", actor_penalty), ("target_penalty", target_penalty)):
-        if not (_is_real(value) and value >= 0):
+        if not (is_finite_number(value) and value >= 0):
             raise ValueError(f"{name} must be a finite number >= 0 (0 turns the penalty off), got {value!r}")
-    if not (_is_real(target_penalty_clip) and target_penalty_clip > 0):
+    if not (is_finite_number(target_penalty_clip) and target_penalty_clip > 0):
         raise ValueError(f"target_penalty_clip must be a finite number > 0, got {target_penalty_clip!r}")
