@@ -419,6 +419,13 @@ def test_registry_with_a_user_detector(tmp_path: Path) -> None:
         register_detector("not_a_detector", dict)  # type: ignore[arg-type]
 
 
+def test_an_unknown_detector_hyperparameter_is_named_with_those_it_takes() -> None:
+    message = r"Unknown hyperparameters \['hidden'\] of detector 'action_density'; it takes \['atanh_actions', 'hidden_sizes'"
+    with pytest.raises(ValueError, match=message):
+        make_detector("action_density", hidden=[16], n_components=2)
+    assert make_detector("action_density", hidden_sizes=[16], n_components=2).n_components == 2
+
+
 def write_policy_dataset(dataset_id: str, seed: int, n_episodes: int = 6, length: int = 100) -> None:
     """Pendulum-shaped episodes whose action is a fixed function of the observation plus a little noise."""
     rng = np.random.default_rng(seed)

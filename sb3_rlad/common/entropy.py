@@ -20,7 +20,8 @@ class EntropyRegularized(Protocol):
 def check_ent_coef(ent_coef: object) -> None:
     """
     Refuse an entropy coefficient that SB3 would take but that cannot work: a fixed one that is not a finite
-    number >= 0 (a negative one rewards certainty; 0 drops the entropy term), or a string other than ``"auto"`` / ``"auto_<initial value>"``.
+    number >= 0 (a negative one rewards certainty; 0 drops the entropy term), or a string other than ``"auto"`` /
+    ``"auto_<initial value>"``.
 
     :param ent_coef: The host's ``ent_coef`` argument
     """

@@ -1,5 +1,6 @@
 """Detector registry: make detectors by name and load saved ones."""
 
+import inspect
 import os
 from typing import Any
 
@@ -40,7 +41,13 @@ def make_detector(name: str, **kwargs: Any) -> BaseDetector:
     """
     if name not in DETECTOR_REGISTRY:
         raise ValueError(f"Unknown detector {name!r}, registered: {sorted(DETECTOR_REGISTRY)}")
-    return DETECTOR_REGISTRY[name](**kwargs)
+    detector_class = DETECTOR_REGISTRY[name]
+    accepted = inspect.signature(detector_class).parameters
+    if not any(parameter.kind is parameter.VAR_KEYWORD for parameter in accepted.values()):
+        unknown = sorted(set(kwargs) - set(accepted))
+        if unknown:
+            raise ValueError(f"Unknown hyperparameters {unknown} of detector {name!r}; it takes {sorted(accepted)}")
+    return detector_class(**kwargs)
 
 
 def load_detector(path: str | os.PathLike, device: th.device | str = "auto", input_dim: int | None = None) -> BaseDetector:
