@@ -14,7 +14,6 @@ import h5py
 import numpy as np
 import pytest
 import test_zoo_cli
-import torch as th
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
