@@ -209,6 +209,10 @@ def test_the_detector_refits_on_the_dataset_and_the_online_transitions(tmp_path:
     loaded.load_replay_buffer(tmp_path / "online.pt")
     loaded.finetune(10)  # the schedule goes on: a refit at online step 24, on the 24 transitions then held
     assert loaded.detector_refits == 3 and loaded.detector.fit_metadata["n_samples"] == 200 + 24
+    loaded.finetune(2, detector_refit_interval=8)  # due at online step 32, the call's last: left to the next call
+    assert loaded.detector_refits == 3
+    loaded.finetune(2)  # its first step (online step 33) refits
+    assert loaded.detector_refits == 4 and loaded.detector.fit_metadata["n_samples"] == 200 + 33
 
 
 def test_detector_refits_are_refused_outside_fine_tuning_and_with_a_bad_interval() -> None:

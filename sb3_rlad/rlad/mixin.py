@@ -324,7 +324,8 @@ class RLADMixin(OfflineAlgorithm):
         environment steps of fine-tuning and saved with the model (a resumed fine-tuning continues them):
         ``penalty_decay_steps`` scales both penalties linearly to 0 (SPOT's schedule for its actor penalty), and
         ``detector_refit_interval`` refits the detector on the dataset and the online transitions so far
-        (:meth:`refit_detector`), so that the actions the agent has tried count as supported.
+        (:meth:`refit_detector`), so that the actions the agent has tried count as supported (a refit that falls on
+        the call's last step, which no update would use, is done at the first step of the next call).
 
         :param total_timesteps: Environment steps to take
         :param env: Environment to collect in; default: the model's
@@ -349,7 +350,9 @@ class RLADMixin(OfflineAlgorithm):
         super()._on_step()
         if self.penalty_decay_steps:
             self._update_penalty_scale()
-        if self.detector_refit_interval and self.online_timesteps >= (self.detector_refits + 1) * self.detector_refit_interval:
+        # A refit due at the last step of this call would train on nothing: the next call's first step does it
+        due = self.online_timesteps >= (self.detector_refits + 1) * self.detector_refit_interval
+        if self.detector_refit_interval and due and self.num_timesteps < self._total_timesteps:
             self.refit_detector()
 
     def _update_penalty_scale(self) -> None:
