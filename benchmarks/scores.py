@@ -10,10 +10,10 @@ Usage::
 A thin caller of ``python -m sb3_rlad.benchmark``: every run is ``python -m sb3_rlad.train`` with the algorithm's
 ``zoo_configs/<algo>.yml`` entry, D4RL's protocol (an evaluation every 5,000 gradient steps, 10 deterministic
 episodes, normalized score x100; ``last`` = the final evaluation, ``best`` = the best one), one torch thread per
-run. Finished runs are skipped and interrupted ones resume from their last checkpoint, so the script can be
-stopped and started again; the seeds run one after the other, so that a partial grid covers every row. The
-table, the diagnostics (final mean Q and entropy coefficient of every run) and the figures are written to
-``<log folder>/benchmark/`` (``benchmarks/results/grid/benchmark/`` by default).
+run. Finished runs are skipped and interrupted ones resume from their last checkpoint (one every 10,000 steps), so
+the script can be stopped and started again; the seeds run one after the other, so that a partial grid covers every
+row. The table, the diagnostics (final mean Q and entropy coefficient of every run) and the figures are written
+to ``<log folder>/benchmark/`` (``benchmarks/results/grid/benchmark/`` by default).
 """
 
 import argparse
@@ -47,7 +47,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("-f", "--log-folder", type=Path, default=RESULTS, help=f"log folder (default {RESULTS})")
     args = parser.parse_args(argv)
     shared = ["--algos", args.algos, "--datasets", args.datasets, "-n", str(args.n_timesteps), "-f", str(args.log_folder),
-              "--max-workers", str(args.max_workers), "--eval-freq", "5000", "--eval-episodes", "10"]  # fmt: skip
+              "--max-workers", str(args.max_workers), "--eval-freq", "5000", "--eval-episodes", "10",
+              "--save-freq", "10000"]  # fmt: skip
     for seed in benchmark.parse_seeds(args.seeds):
         # A run that failed (a DivergenceError stops a run) is named by the runner, which then exits; the seeds go on
         with contextlib.suppress(SystemExit):
