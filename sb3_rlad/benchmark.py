@@ -6,8 +6,8 @@ Run a grid of offline runs (algorithms x datasets x seeds) and aggregate it into
 Each run is ``python -m sb3_rlad.train`` with the D4RL protocol (evaluation every ``--eval-freq`` steps,
 ``--eval-episodes`` deterministic episodes, ``zoo_configs/<algo>.yml``). A run already finished with
 the same hyperparameters and seed is skipped (checked again when its turn comes, so that a run another invocation
-finished meanwhile is not run twice); a crashed run is retried once (it resumes from its last
-checkpoint); ``--aggregate-only`` starts no run and makes the table of the finished ones. The normalized
+finished meanwhile is not run twice, and one it is running is waited for); a crashed run is retried once (it
+resumes from its last checkpoint); ``--aggregate-only`` starts no run and makes the table of the finished ones. The normalized
 scores (last and best evaluation, mean +- std over seeds, per dataset and averaged) are written to
 ``<log-folder>/benchmark/``: ``runs.csv``, ``summary.csv``, ``summary.md`` and ``learning_curves.png``, with the
 training diagnostics of every run (its last mean Q and entropy coefficient in ``diagnostics.md``, their curves in
@@ -23,6 +23,7 @@ import importlib.util
 import itertools
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -44,7 +45,7 @@ from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.backends import Display, Job, Outcome, run_local, run_ray
 from sb3_rlad.zoo.config import ConfigError
 from sb3_rlad.zoo.experiment import run_hyperparams
-from sb3_rlad.zoo.runs import find_run, run_slug
+from sb3_rlad.zoo.runs import find_run, is_locked, list_runs, run_slug, same_config
 
 MUJOCO_TASKS = [
     f"mini-d4rl/{env}/{level}-v0"
@@ -58,6 +59,8 @@ PRESETS: dict[str, list[str]] = {
     "paper": MUJOCO_TASKS + ADROIT_TASKS,
     "pendulum": [PENDULUM_DATASET_ID],
 }
+# Seconds between two looks at a run that another invocation is running
+RUNNING_POLL_SECONDS = 30.0
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -128,16 +131,42 @@ def resolve_run(argv: Sequence[str]) -> tuple[dict[str, Any], Path | None]:
     :param argv: Arguments of ``python -m sb3_rlad.train``
     :return: The run's resolved hyperparameters, and its finished run folder (None while there is none)
     """
-    train_args = train.make_parser().parse_args(argv)
+    train_args, algo_folder, slug = _run_place(argv)
     hyperparams = run_hyperparams(train_args)
     evaluation = {"eval_freq": train_args.eval_freq, "eval_episodes": train_args.eval_episodes}
-    algo_folder = Path(train_args.log_folder) / train_args.algo
-    return hyperparams, find_run(algo_folder, run_slug(train_args.env), hyperparams, arguments=evaluation)
+    return hyperparams, find_run(algo_folder, slug, hyperparams, arguments=evaluation)
 
 
 def finished_run(job: Job) -> Path | None:
-    """:return: The folder of ``job`` if another invocation finished it since the plan was made, else None"""
-    return resolve_run(job.argv)[1]
+    """
+    :return: The folder of ``job`` if another invocation finished it since the plan was made, else None; while
+        another invocation is running it (its partial folder is locked), this waits for that run to end
+    """
+    while True:
+        hyperparams, folder = resolve_run(job.argv)
+        if folder is not None or not _running_elsewhere(job.argv, hyperparams):
+            return folder
+        time.sleep(RUNNING_POLL_SECONDS)
+
+
+def _run_place(argv: Sequence[str]) -> tuple[argparse.Namespace, Path, str]:
+    """:return: The parsed ``python -m sb3_rlad.train`` arguments, the run's algorithm folder and dataset slug"""
+    train_args = train.make_parser().parse_args(argv)
+    return train_args, Path(train_args.log_folder) / train_args.algo, run_slug(train_args.env)
+
+
+def _running_elsewhere(argv: Sequence[str], hyperparams: dict[str, Any]) -> bool:
+    """:return: Whether a live process holds a partial run folder with these hyperparameters"""
+    _, algo_folder, slug = _run_place(argv)
+    return any(same_config(partial, hyperparams) and _held(partial) for partial in list_runs(algo_folder, slug, partial=True))
+
+
+def _held(partial: Path) -> bool:
+    """:return: Whether a live process holds the partial folder; True if it has just gone (finished: look again)"""
+    try:
+        return is_locked(partial)
+    except FileNotFoundError:
+        return True
 
 
 def plan(args: argparse.Namespace) -> tuple[list[Job], list[tuple[str, str, int, Path]]]:

@@ -1,5 +1,7 @@
 """python -m sb3_rlad.benchmark: grid, skipping finished runs, retries, and the aggregated table, on both backends."""
 
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +12,7 @@ import yaml
 from sb3_rlad import benchmark
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.zoo.backends import Display, Evaluated, Event
-from sb3_rlad.zoo.runs import find_run, list_runs
+from sb3_rlad.zoo.runs import PARTIAL_SUFFIX, find_run, list_runs, run_lock
 
 SLUG = "sb3-rlad-pendulum-random-v0"
 TINY = {"n_timesteps": 1000, "policy": "MlpPolicy", "batch_size": 64, "policy_kwargs": {"net_arch": [32, 32]}}
@@ -158,7 +160,9 @@ def test_a_finished_run_with_other_evaluation_settings_is_not_reused(tmp_path: P
     assert find_run(tmp_path / "sac", SLUG, {**hyperparams, "seed": 1}) is None
 
 
-def test_a_run_finished_by_another_invocation_since_the_plan_is_not_run_again(confs: Path, tmp_path: Path) -> None:
+def test_a_run_another_invocation_finished_or_is_running_is_not_run_again(
+    confs: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     logs = tmp_path / "logs"
     argv = [*bench_args(confs, logs), "--algos", "sac", "--seeds", "0"]
     args = benchmark.make_parser().parse_args(argv)
@@ -166,9 +170,32 @@ def test_a_run_finished_by_another_invocation_since_the_plan_is_not_run_again(co
     assert len(stale_jobs) == 1 and finished == []
     benchmark.main(argv)  # another invocation runs it meanwhile
     (folder,) = list_runs(logs / "sac", SLUG)
-    (logs / "benchmark" / "logs" / stale_jobs[0].log_name).unlink()
+    log = logs / "benchmark" / "logs" / stale_jobs[0].log_name
+    log.unlink()
     with Display(len(stale_jobs), 0) as display:
         (outcome,) = benchmark.execute(args, stale_jobs, display)
     assert outcome.folder == folder and outcome.attempts == 0
     assert list_runs(logs / "sac", SLUG) == [folder] and list_runs(logs / "sac", SLUG, partial=True) == []
-    assert not (logs / "benchmark" / "logs" / stale_jobs[0].log_name).exists()  # no train process was started
+    assert not log.exists()  # no train process was started
+
+    # The same run still in progress in another invocation (its partial folder locked): waited for, not duplicated
+    monkeypatch.setattr(benchmark, "RUNNING_POLL_SECONDS", 0.05)
+    partial = folder.rename(folder.with_name(folder.name + PARTIAL_SUFFIX))
+    finished_at, locked = [], threading.Event()
+
+    def other_invocation() -> None:
+        with run_lock(partial):
+            locked.set()
+            time.sleep(1.0)
+            finished_at.append(time.monotonic())
+            partial.rename(folder)
+
+    thread = threading.Thread(target=other_invocation)
+    thread.start()
+    assert locked.wait(timeout=60)
+    with Display(len(stale_jobs), 0) as display:
+        (outcome,) = benchmark.execute(args, stale_jobs, display)
+    done_at = time.monotonic()
+    thread.join()
+    assert outcome.folder == folder and outcome.attempts == 0 and done_at >= finished_at[0]
+    assert list_runs(logs / "sac", SLUG) == [folder] and not log.exists()
