@@ -94,7 +94,7 @@ def test_an_entropy_coefficient_that_cannot_work_is_refused(ent_coef: Any, messa
         RLADSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", ent_coef=ent_coef)
     model = RLADSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", ent_coef="auto_0.5",
                     policy_kwargs=small_net())  # fmt: skip
-    assert float(model.log_ent_coef.detach().exp()) == pytest.approx(0.5)
+    assert model.log_ent_coef is not None and float(model.log_ent_coef.detach().exp()) == pytest.approx(0.5)
 
 
 def test_a_batch_size_below_one_is_refused() -> None:
