@@ -131,9 +131,7 @@ def resolve_run(argv: Sequence[str]) -> tuple[dict[str, Any], Path | None]:
     :param argv: Arguments of ``python -m sb3_rlad.train``
     :return: The run's resolved hyperparameters, and its finished run folder (None while there is none)
     """
-    train_args, algo_folder, slug = _run_place(argv)
-    hyperparams = run_hyperparams(train_args)
-    evaluation = {"eval_freq": train_args.eval_freq, "eval_episodes": train_args.eval_episodes}
+    hyperparams, algo_folder, slug, evaluation = _run_lookup(argv)
     return hyperparams, find_run(algo_folder, slug, hyperparams, arguments=evaluation)
 
 
@@ -142,23 +140,23 @@ def finished_run(job: Job) -> Path | None:
     :return: The folder of ``job`` if another invocation finished it since the plan was made, else None; while
         another invocation is running it (its partial folder is locked), this waits for that run to end
     """
+    hyperparams, algo_folder, slug, evaluation = _run_lookup(job.argv)
     while True:
-        hyperparams, folder = resolve_run(job.argv)
-        if folder is not None or not _running_elsewhere(job.argv, hyperparams):
+        folder = find_run(algo_folder, slug, hyperparams, arguments=evaluation)
+        running = any(same_config(partial, hyperparams) and _held(partial) for partial in list_runs(algo_folder, slug, True))
+        if folder is not None or not running:
             return folder
         time.sleep(RUNNING_POLL_SECONDS)
 
 
-def _run_place(argv: Sequence[str]) -> tuple[argparse.Namespace, Path, str]:
-    """:return: The parsed ``python -m sb3_rlad.train`` arguments, the run's algorithm folder and dataset slug"""
+def _run_lookup(argv: Sequence[str]) -> tuple[dict[str, Any], Path, str, dict[str, Any]]:
+    """
+    :return: What finds the run of the ``python -m sb3_rlad.train`` arguments ``argv``: its resolved
+        hyperparameters, its algorithm folder, its dataset slug and its evaluation settings
+    """
     train_args = train.make_parser().parse_args(argv)
-    return train_args, Path(train_args.log_folder) / train_args.algo, run_slug(train_args.env)
-
-
-def _running_elsewhere(argv: Sequence[str], hyperparams: dict[str, Any]) -> bool:
-    """:return: Whether a live process holds a partial run folder with these hyperparameters"""
-    _, algo_folder, slug = _run_place(argv)
-    return any(same_config(partial, hyperparams) and _held(partial) for partial in list_runs(algo_folder, slug, partial=True))
+    evaluation = {"eval_freq": train_args.eval_freq, "eval_episodes": train_args.eval_episodes}
+    return run_hyperparams(train_args), Path(train_args.log_folder) / train_args.algo, run_slug(train_args.env), evaluation
 
 
 def _held(partial: Path) -> bool:
