@@ -152,6 +152,9 @@ def test_cli_errors_are_clear(conf: Path, tmp_path: Path, capsys: pytest.Capture
     with pytest.raises(SystemExit):
         train.main(train_args(conf, tmp_path, "-params", "policy_kwargs:dict(net_arch=eval('[1]'))"))
     assert "is not allowed" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a value the constructor refuses: its message, no traceback, no run folder
+        train.main(train_args(conf, tmp_path, "-params", "ent_coef:-1"))
+    assert "error: rlad_sac: ent_coef must be a finite number >= 0" in capsys.readouterr().err
     assert not list_runs(tmp_path / "rlad_sac", SLUG) and not list_runs(tmp_path / "rlad_sac", SLUG, partial=True)
 
 

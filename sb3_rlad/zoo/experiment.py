@@ -209,9 +209,12 @@ def _make_model(
 ) -> OfflineAlgorithm:
     algo_class = ALGOS[args.algo]
     if start.model_path is None:
-        return algo_class(
-            dataset=buffer, seed=hyperparams["seed"], verbose=args.verbose, device=args.device, **model_kwargs(hyperparams)
-        )
+        try:
+            return algo_class(
+                dataset=buffer, seed=hyperparams["seed"], verbose=args.verbose, device=args.device, **model_kwargs(hyperparams)
+            )
+        except ValueError as error:  # the constructor's checks of a hyperparameter's value
+            raise ConfigError(f"{args.algo}: {error}") from error
     model = algo_class.load(
         start.model_path, dataset=buffer, device=args.device, verbose=args.verbose, trusted=args.trust_files
     )
