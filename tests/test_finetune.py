@@ -171,6 +171,23 @@ def test_penalties_decay_linearly_over_the_given_environment_steps() -> None:
     kept.learn(10)
     kept.finetune(20)
     assert float(kept.penalty_scale) == 1.0
+    floored = _rlad()  # SPOT's schedule: down to a floor, then held there
+    floored.learn(10)
+    floored.finetune(20, penalty_decay_steps=40, penalty_final_scale=0.75)
+    assert float(floored.penalty_scale) == 0.75
+    floored.finetune(40)
+    assert float(floored.penalty_scale) == 0.75
+
+
+@pytest.mark.parametrize("bad", [{"penalty_final_scale": 1.5}, {"penalty_final_scale": float("nan")},
+                                 {"penalty_final_scale": "0.2"}, {"detector_refit_interval": -1}])  # fmt: skip
+def test_bad_fine_tuning_schedules_are_refused_before_anything_changes(bad: dict[str, Any]) -> None:
+    model = _rlad()
+    model.learn(10)
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        model.finetune(20, penalty_decay_steps=40, **bad)
+    assert (model.penalty_decay_steps, model.penalty_final_scale, model.detector_refit_interval) == (0, 0.0, 0)
+    assert model.finetune_start is None
 
 
 def test_a_saved_fine_tuning_continues_exactly_where_it_stopped(tmp_path: Path) -> None:

@@ -101,6 +101,7 @@ class RLADMixin(OfflineAlgorithm):
         self.target_penalty_clip = float(target_penalty_clip)
         # Set by finetune(): the penalties' decay, and the detector's refits on the online transitions
         self.penalty_decay_steps = 0
+        self.penalty_final_scale = 0.0
         self.detector_refit_interval = 0
         self.detector_refits = 0
         self.weight_fn = weight_fn
@@ -315,6 +316,7 @@ class RLADMixin(OfflineAlgorithm):
         callback: Any = None,
         *,
         penalty_decay_steps: int | None = None,
+        penalty_final_scale: float | None = None,
         detector_refit_interval: int | None = None,
         **kwargs: Any,
     ) -> SelfRLADMixin:
@@ -322,7 +324,8 @@ class RLADMixin(OfflineAlgorithm):
         :meth:`OfflineAlgorithm.finetune`, with the RLAD terms online. By default the detector stays the one fitted
         on the dataset and the weights and penalties keep their strength. Two schedules change that, counted in
         environment steps of fine-tuning and saved with the model (a resumed fine-tuning continues them):
-        ``penalty_decay_steps`` scales both penalties linearly to 0 (SPOT's schedule for its actor penalty), and
+        ``penalty_decay_steps`` scales both penalties linearly down to ``penalty_final_scale`` of their strength
+        (SPOT's schedule for its actor penalty, which its authors end at 0.2), and
         ``detector_refit_interval`` refits the detector on the dataset and the online transitions so far
         (:meth:`refit_detector`), so that the actions the agent has tried count as supported (a refit that falls on
         the call's last step, which no update would use, is done at the first step of the next call).
@@ -330,8 +333,10 @@ class RLADMixin(OfflineAlgorithm):
         :param total_timesteps: Environment steps to take
         :param env: Environment to collect in; default: the model's
         :param callback: Callback(s) called at every environment step
-        :param penalty_decay_steps: Environment steps over which the penalties decay to 0 (0: they stay); default:
-            the value of the previous call (0 at first)
+        :param penalty_decay_steps: Environment steps over which the penalties decay to ``penalty_final_scale``
+            (0: they stay); default: the value of the previous call (0 at first)
+        :param penalty_final_scale: Share of the penalties' strength at the end of the decay and after it, in
+            [0, 1]; default: the value of the previous call (0 at first)
         :param detector_refit_interval: Environment steps between two refits of the detector (0: never); default:
             the value of the previous call (0 at first)
         :param kwargs: :meth:`OfflineAlgorithm.finetune`'s other arguments
@@ -339,9 +344,14 @@ class RLADMixin(OfflineAlgorithm):
         """
         schedules = {"penalty_decay_steps": penalty_decay_steps, "detector_refit_interval": detector_refit_interval}
         for name, value in schedules.items():
+            if value is not None and not (isinstance(value, int) and value >= 0):
+                raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
+        if penalty_final_scale is not None:
+            if not (is_finite_number(penalty_final_scale) and 0 <= penalty_final_scale <= 1):
+                raise ValueError(f"penalty_final_scale must be a number in [0, 1], got {penalty_final_scale!r}")
+            self.penalty_final_scale = float(penalty_final_scale)
+        for name, value in schedules.items():
             if value is not None:
-                if not (isinstance(value, int) and value >= 0):
-                    raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
                 setattr(self, name, value)
         self._update_penalty_scale()
         return super().finetune(total_timesteps, env, callback, **kwargs)
@@ -358,7 +368,7 @@ class RLADMixin(OfflineAlgorithm):
     def _update_penalty_scale(self) -> None:
         """The penalties' share of their strength at the current environment step of fine-tuning."""
         progress = self.online_timesteps / self.penalty_decay_steps if self.penalty_decay_steps else 0.0
-        self.penalty_scale.fill_(max(0.0, 1.0 - progress))
+        self.penalty_scale.fill_(max(self.penalty_final_scale, 1.0 - progress))
 
     def refit_detector(self) -> BaseDetector:
         """
