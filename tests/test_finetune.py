@@ -90,7 +90,9 @@ def test_online_rewards_get_the_datasets_reward_transform() -> None:
     assert float(buffer._online[0, -2]) == 5.0
 
 
-@pytest.mark.parametrize(("kwargs", "message"), [({"offline_fraction": 1.5}, "offline_fraction must lie in"),
+@pytest.mark.parametrize(("kwargs", "message"), [({"offline_fraction": 1.5}, "offline_fraction must be a number in"),
+                                                 ({"offline_fraction": "half"}, "offline_fraction must be a number in"),
+                                                 ({"offline_fraction": float("nan")}, "offline_fraction must be"),
                                                  ({"buffer_size": 0}, "buffer_size must be a whole number")])  # fmt: skip
 def test_bad_buffer_settings_are_refused(kwargs: dict[str, Any], message: str) -> None:
     with pytest.raises(ValueError, match=message):

@@ -11,6 +11,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.validation import is_finite_number
 
 FILE_FORMAT = "sb3_rlad.online_transitions"
 # The entries of a saved file and their types, checked before any is used
@@ -45,8 +46,8 @@ class MixedReplayBuffer(ReplayBuffer):
     def __init__(self, dataset: OfflineReplayBuffer, buffer_size: int, offline_fraction: float = 0.5, n_envs: int = 1):
         if not (isinstance(buffer_size, int) and buffer_size >= n_envs):
             raise ValueError(f"buffer_size must be a whole number >= n_envs ({n_envs}), got {buffer_size!r}")
-        if not 0.0 <= offline_fraction <= 1.0:
-            raise ValueError(f"offline_fraction must lie in [0, 1], got {offline_fraction!r}")
+        if not (is_finite_number(offline_fraction) and 0 <= offline_fraction <= 1):
+            raise ValueError(f"offline_fraction must be a number in [0, 1], got {offline_fraction!r}")
         super(ReplayBuffer, self).__init__(
             buffer_size, dataset.observation_space, dataset.action_space, dataset.device, n_envs=n_envs
         )
