@@ -97,9 +97,21 @@ def test_an_entropy_coefficient_that_cannot_work_is_refused(ent_coef: Any, messa
     assert model.log_ent_coef is not None and float(model.log_ent_coef.detach().exp()) == pytest.approx(0.5)
 
 
-def test_a_batch_size_below_one_is_refused() -> None:
-    with pytest.raises(ValueError, match="batch_size must be a whole number >= 1, got 0"):
-        RLADSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", batch_size=0)
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"batch_size": 0}, r"batch_size must be a whole number >= 1, got 0"),
+        ({"gamma": 2.0}, r"gamma must be a number in \[0, 1\], got 2.0"),
+        ({"gamma": float("nan")}, r"gamma must be a number in \[0, 1\], got nan"),
+        ({"tau": -0.1}, r"tau must be a number in \[0, 1\], got -0.1"),
+        ({"detector": "deep_svd"}, r"Unknown detector 'deep_svd': choose a registered one \[.*'deep_svdd'.*\] or a .pt file"),
+        ({"detector": "vae", "detector_kwargs": {"latent": 4}}, r"Unknown hyperparameters \['latent'\] of detector 'vae'"),
+    ],
+)
+def test_arguments_that_cannot_train_are_refused_at_construction(kwargs: dict[str, Any], message: str) -> None:
+    """Refused before the detector is fitted or any step is taken, where SB3 or a fit would fail later."""
+    with pytest.raises(ValueError, match=message):
+        RLADSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", **kwargs)
 
 
 @pytest.mark.parametrize("n_timesteps", ["0", "-5"])

@@ -28,6 +28,7 @@ from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.safe_load import LITERALS_KEY, literal_objects, safe_custom_objects
 from sb3_rlad.common.target_update import TargetUpdater
+from sb3_rlad.common.validation import is_finite_number
 
 DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | Sequence[str | minari.MinariDataset]
 CompileSetting: TypeAlias = bool | Literal["auto"]
@@ -118,11 +119,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         compile_update: CompileSetting = "auto",
         **kwargs: Any,
     ):
-        batch_size = kwargs.get("batch_size")
-        if batch_size is not None and not (isinstance(batch_size, int) and batch_size >= 1):
-            raise ValueError(f"batch_size must be a whole number >= 1, got {batch_size!r}")
-        if "ent_coef" in kwargs:
-            check_ent_coef(kwargs["ent_coef"])
+        _check_host_arguments(kwargs)
         if compile_update not in (True, False, "auto"):
             raise ValueError(f"compile_update must be True, False or 'auto', got {compile_update!r}")
         if compile_update is True and not self.compilable:
@@ -661,3 +658,15 @@ def _dataset_env(buffer: OfflineReplayBuffer, env: GymEnv | str | None) -> GymEn
     if isinstance(env, str):
         return buffer.make_env() if env == buffer.env_id else buffer.transforms.wrap_env(make_env(env))
     return env
+
+
+def _check_host_arguments(kwargs: dict[str, Any]) -> None:
+    """Refuse host arguments that SB3 takes but that cannot train: each named with the value given."""
+    batch_size = kwargs.get("batch_size")
+    if batch_size is not None and not (isinstance(batch_size, int) and batch_size >= 1):
+        raise ValueError(f"batch_size must be a whole number >= 1, got {batch_size!r}")
+    for name in ("gamma", "tau"):
+        if name in kwargs and not (is_finite_number(kwargs[name]) and 0 <= kwargs[name] <= 1):
+            raise ValueError(f"{name} must be a number in [0, 1], got {kwargs[name]!r}")
+    if "ent_coef" in kwargs:
+        check_ent_coef(kwargs["ent_coef"])

@@ -39,15 +39,25 @@ def make_detector(name: str, **kwargs: Any) -> BaseDetector:
     :param kwargs: Hyperparameters for the detector's constructor
     :return: An unfitted detector
     """
+    return registered_detector(name, kwargs)(**kwargs)
+
+
+def registered_detector(name: str, kwargs: dict[str, Any]) -> type[BaseDetector]:
+    """
+    :param name: Registry name
+    :param kwargs: Hyperparameters meant for its constructor
+    :return: The detector class registered as ``name``
+    :raise ValueError: For an unknown name, or a hyperparameter the class does not take
+    """
     if name not in DETECTOR_REGISTRY:
-        raise ValueError(f"Unknown detector {name!r}, registered: {sorted(DETECTOR_REGISTRY)}")
+        raise ValueError(f"Unknown detector {name!r}: choose a registered one {sorted(DETECTOR_REGISTRY)} or a .pt file")
     detector_class = DETECTOR_REGISTRY[name]
     accepted = inspect.signature(detector_class).parameters
     if not any(parameter.kind is parameter.VAR_KEYWORD for parameter in accepted.values()):
         unknown = sorted(set(kwargs) - set(accepted))
         if unknown:
             raise ValueError(f"Unknown hyperparameters {unknown} of detector {name!r}; it takes {sorted(accepted)}")
-    return detector_class(**kwargs)
+    return detector_class
 
 
 def load_detector(path: str | os.PathLike, device: th.device | str = "auto", input_dim: int | None = None) -> BaseDetector:

@@ -12,7 +12,7 @@ from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.validation import is_finite_number
 from sb3_rlad.detectors import BaseDetector, load_detector, make_detector
-from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
+from sb3_rlad.detectors.registry import DETECTOR_REGISTRY, registered_detector
 from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
 
 ActorWeighting = Literal["next", "current", "none"]
@@ -113,8 +113,8 @@ class RLADMixin(OfflineAlgorithm):
         self.detector_fit_kwargs = detector_fit_kwargs or {}
         self.detector: BaseDetector | None = None
         self._pending_detector = None if self.detector_name else detector
-        if self.detector_name in DETECTOR_REGISTRY:
-            self._check_differentiable(DETECTOR_REGISTRY[self.detector_name])
+        if self.detector_name is not None:
+            self._check_differentiable(registered_detector(self.detector_name, self.detector_kwargs))
         super().__init__(policy, env, **kwargs)
 
     @property
