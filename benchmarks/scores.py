@@ -13,7 +13,9 @@ episodes, normalized score x100; ``last`` = the final evaluation, ``best`` = the
 run. Finished runs are skipped and interrupted ones resume from their last checkpoint (one every 10,000 steps), so
 the script can be stopped and started again; the seeds run one after the other, so that a partial grid covers every
 row. The table, the diagnostics (final mean Q and entropy coefficient of every run) and the figures are written
-to ``<log folder>/benchmark/`` (``benchmarks/results/grid/benchmark/`` by default).
+to ``<log folder>/benchmark/`` (``benchmarks/results/grid/benchmark/`` by default) after every seed; they cover
+every finished run of the default rows, datasets and seeds and of those given (``--algos cql`` adds a CQL row
+beside the others), not only the runs of this invocation.
 """
 
 import argparse
@@ -25,6 +27,7 @@ from sb3_rlad import benchmark
 
 RESULTS = Path(__file__).parent / "results" / "grid"
 ALGOS = "rlad_sac,rlad_sac_paper,spot,sac_rnd,sac,bc,td3_bc,iql"
+DEFAULT_SEEDS = "0-2"
 # The D4RL-protocol datasets: hopper, halfcheetah and walker2d (which has no expert data, so no medium-expert)
 DATASETS = ",".join(
     f"mini-d4rl/{env}/{level}-v0"
@@ -41,20 +44,28 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", default=ALGOS, help=f"comma-separated zoo algorithms (default {ALGOS})")
     parser.add_argument("--datasets", default=DATASETS, help="comma-separated dataset ids or sb3_rlad.benchmark presets")
-    parser.add_argument("--seeds", default="0-2", help="seeds, run one after the other (default 0-2)")
+    parser.add_argument("--seeds", default=DEFAULT_SEEDS, help=f"seeds, run one after the other (default {DEFAULT_SEEDS})")
     parser.add_argument("-n", "--n-timesteps", type=int, default=30_000, help="gradient steps per run (default 30,000)")
     parser.add_argument("--max-workers", type=int, default=2, help="runs at a time (default 2)")
     parser.add_argument("-f", "--log-folder", type=Path, default=RESULTS, help=f"log folder (default {RESULTS})")
     args = parser.parse_args(argv)
-    shared = ["--algos", args.algos, "--datasets", args.datasets, "-n", str(args.n_timesteps), "-f", str(args.log_folder),
-              "--max-workers", str(args.max_workers), "--eval-freq", "5000", "--eval-episodes", "10",
-              "--save-freq", "10000"]  # fmt: skip
+    shared = ["-n", str(args.n_timesteps), "-f", str(args.log_folder), "--max-workers", str(args.max_workers),
+              "--eval-freq", "5000", "--eval-episodes", "10", "--save-freq", "10000"]  # fmt: skip
+    # The table covers the whole grid (the default rows, datasets and seeds, and those given), whichever part this
+    # invocation runs: it is rewritten after every seed, so an interrupted grid leaves a table of all finished runs
+    seeds = sorted({*benchmark.parse_seeds(DEFAULT_SEEDS), *benchmark.parse_seeds(args.seeds)})
+    table = ["--algos", _union(ALGOS, args.algos), "--seeds", ",".join(map(str, seeds)), "--aggregate-only",
+             "--datasets", ",".join(dict.fromkeys(benchmark.parse_datasets(f"{DATASETS},{args.datasets}")))]  # fmt: skip
     for seed in benchmark.parse_seeds(args.seeds):
         # A run that failed (a DivergenceError stops a run) is named by the runner, which then exits; the seeds go on
         with contextlib.suppress(SystemExit):
-            benchmark.main([*shared, "--seeds", str(seed)])
-    # Every run that can finish has: this aggregates all the seeds into one table
-    benchmark.main([*shared, "--seeds", args.seeds])
+            benchmark.main([*shared, "--algos", args.algos, "--datasets", args.datasets, "--seeds", str(seed)])
+        benchmark.main([*shared, *table])
+
+
+def _union(default: str, given: str) -> str:
+    """:return: The comma-separated items of both lists, each once, the default's first"""
+    return ",".join(dict.fromkeys([*default.split(","), *given.split(",")]))
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """python -m sb3_rlad.benchmark: grid, skipping finished runs, retries, and the aggregated table, on both backends."""
 
+import sys
 import threading
 import time
 from pathlib import Path
@@ -199,3 +200,26 @@ def test_a_run_another_invocation_finished_or_is_running_is_not_run_again(
     thread.join()
     assert outcome.folder == folder and outcome.attempts == 0 and done_at >= finished_at[0]
     assert list_runs(logs / "sac", SLUG) == [folder] and not log.exists()
+
+
+def test_the_score_script_rewrites_the_whole_grids_table_after_every_seed(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run of some rows and seeds (here CQL, seeds 1-2) leaves a table of every finished run, not of its own only."""
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    import scores
+
+    calls: list[dict[str, str | bool]] = []
+
+    def record(argv: list[str]) -> None:
+        args = benchmark.make_parser().parse_args(argv)
+        calls.append({"algos": args.algos, "seeds": args.seeds, "datasets": args.datasets, "table": args.aggregate_only})
+
+    monkeypatch.setattr(scores, "DATASETS", f"{PENDULUM_DATASET_ID},mini-d4rl/hopper/medium-v0")
+    monkeypatch.setattr(benchmark, "main", record)
+    scores.main(["--algos", "cql,sac", "--seeds", "1-2", "--datasets", "mini-d4rl/hopper/medium-v0"])
+    grid = {"algos": f"{scores.ALGOS},cql", "seeds": "0,1,2", "datasets": scores.DATASETS, "table": True}
+    assert calls == [
+        {"algos": "cql,sac", "seeds": "1", "datasets": "mini-d4rl/hopper/medium-v0", "table": False},
+        grid,
+        {"algos": "cql,sac", "seeds": "2", "datasets": "mini-d4rl/hopper/medium-v0", "table": False},
+        grid,
+    ]
