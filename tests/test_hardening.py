@@ -114,6 +114,16 @@ def test_arguments_that_cannot_train_are_refused_at_construction(kwargs: dict[st
         RLADSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", **kwargs)
 
 
+@pytest.mark.parametrize("total_timesteps", [-5, 2.5])
+def test_learn_refuses_a_step_count_that_is_not_a_whole_number(total_timesteps: Any) -> None:
+    model = RLADSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", policy_kwargs=small_net())
+    with pytest.raises(ValueError, match=rf"learn\(\): total_timesteps must be a whole number .* got {total_timesteps}"):
+        model.learn(total_timesteps)
+    assert model.num_timesteps == 0 and model.detector is None
+    model.learn(2.0)  # type: ignore[arg-type]  # a float of whole value, as SB3 users write learn(1e5)
+    assert model.num_timesteps == 2
+
+
 @pytest.mark.parametrize("n_timesteps", ["0", "-5"])
 def test_a_run_of_no_gradient_steps_is_refused(n_timesteps: str) -> None:
     args = train.make_parser().parse_args(["--algo", "rlad_sac", "--env", PENDULUM_DATASET_ID, "-n", n_timesteps])

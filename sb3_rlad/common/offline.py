@@ -484,6 +484,12 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         :return: The trained model
         """
         self.dataset  # noqa: B018 -- fails early with a clear message when there is no dataset
+        # SB3 users write learn(1e5): a float of whole value is taken, as SB3 takes it
+        if not (is_finite_number(total_timesteps) and total_timesteps >= 0 and float(total_timesteps).is_integer()):
+            raise ValueError(
+                f"learn(): total_timesteps must be a whole number of gradient steps >= 0, got {total_timesteps!r}"
+            )
+        total_timesteps = int(total_timesteps)
         if isinstance(self.replay_buffer, MixedReplayBuffer):
             raise ValueError(
                 f"This {type(self).__name__} is being fine-tuned: continue with finetune(), or call set_dataset() to "
