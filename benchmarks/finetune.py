@@ -40,6 +40,7 @@ from sb3_rlad.zoo.aggregate import run_table
 RESULTS = Path(__file__).parent / "results" / "finetune"
 FINETUNED = "rlad_sac,sac,iql"
 SCRATCH = "sac_scratch"
+DEFAULT_SEEDS = "0-2"
 DATASETS = "mini-d4rl/hopper/medium-v0,mini-d4rl/halfcheetah/medium-replay-v0,mini-d4rl/walker2d/medium-v0"
 
 
@@ -53,8 +54,11 @@ def run_grids(args: argparse.Namespace) -> pd.DataFrame:
     if unknown:
         raise SystemExit(f"Unknown rows {unknown}: choose from {FINETUNED},{SCRATCH}")
     # Checkpoints every 10k steps: an interrupted run (offline phase and fine-tuning) resumes from the last one
-    shared = ["--datasets", args.datasets, "--eval-freq", str(args.eval_freq), "--eval-episodes", "10", "--save-freq", "10000",
+    shared = ["--eval-freq", str(args.eval_freq), "--eval-episodes", "10", "--save-freq", "10000",
               "--max-workers", str(args.max_workers), "--finetune-steps", str(args.online_steps)]  # fmt: skip
+    # The tables cover the default datasets and seeds and those given, whichever part this invocation runs
+    table_datasets = ",".join(dict.fromkeys([*DATASETS.split(","), *args.datasets.split(",")]))
+    table_seeds = ",".join(map(str, sorted({*benchmark.parse_seeds(DEFAULT_SEEDS), *benchmark.parse_seeds(args.seeds)})))
     if args.aggregate_only:
         rows = []
     finetuned = [row for row in FINETUNED.split(",") if row in rows]
@@ -70,8 +74,9 @@ def run_grids(args: argparse.Namespace) -> pd.DataFrame:
         grid = [*grid, *shared, "-f", str(folder)]
         for seed in benchmark.parse_seeds(args.seeds) if to_run else []:
             with contextlib.suppress(SystemExit):  # a failed run is named by the runner; the others go on
-                benchmark.main([*grid, "--algos", ",".join(to_run), "--seeds", str(seed)])
-        _, finished = benchmark.plan(benchmark.make_parser().parse_args([*grid, "--seeds", args.seeds]))
+                benchmark.main([*grid, "--algos", ",".join(to_run), "--datasets", args.datasets, "--seeds", str(seed)])
+        table_grid = [*grid, "--datasets", table_datasets, "--seeds", table_seeds]
+        _, finished = benchmark.plan(benchmark.make_parser().parse_args(table_grid))
         if finished:
             table = run_table(finished)
             benchmark.write_results(table, folder / "benchmark")  # the grid's own tables, over every seed run so far
@@ -137,10 +142,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     :param argv: Command-line arguments (default: ``sys.argv[1:]``)
     """
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--datasets", default=DATASETS, help="comma-separated dataset ids")
+    parser.add_argument(
+        "--datasets", default=DATASETS, help="comma-separated dataset ids to run (the table has the defaults too)"
+    )
     rows = f"{FINETUNED},{SCRATCH}"
     parser.add_argument("--rows", default=rows, help=f"comma-separated rows to run (default {rows}); the table has all")
-    parser.add_argument("--seeds", default="0-2", help="seeds, run one after the other (default 0-2)")
+    parser.add_argument("--seeds", default=DEFAULT_SEEDS, help=f"seeds, run one after the other (default {DEFAULT_SEEDS})")
     parser.add_argument("--offline-steps", type=int, default=30_000, help="gradient steps offline (default 30,000)")
     parser.add_argument("--online-steps", type=int, default=30_000, help="environment steps online (default 30,000)")
     parser.add_argument("--eval-freq", type=int, default=2500, help="steps between evaluations (default 2,500)")

@@ -1,5 +1,6 @@
 """python -m sb3_rlad.benchmark: grid, skipping finished runs, retries, and the aggregated table, on both backends."""
 
+import argparse
 import sys
 import threading
 import time
@@ -223,3 +224,27 @@ def test_the_score_script_rewrites_the_whole_grids_table_after_every_seed(monkey
         {"algos": "cql,sac", "seeds": "2", "datasets": "mini-d4rl/hopper/medium-v0", "table": False},
         grid,
     ]
+
+
+def test_the_finetune_script_tables_cover_the_default_datasets_and_seeds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fine-tuning one more dataset (walker2d, seed 3) keeps the other datasets' and seeds' runs in the tables."""
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    import finetune
+
+    ran: list[tuple[str, str, str]] = []
+    planned: list[tuple[str, str]] = []
+
+    def run(argv: list[str]) -> None:
+        args = benchmark.make_parser().parse_args(argv)
+        ran.append((args.algos, args.datasets, args.seeds))
+
+    def plan(args: argparse.Namespace) -> tuple[list[benchmark.Job], list[tuple[str, str, int, Path]]]:
+        planned.append((args.datasets, args.seeds))
+        return [], []
+
+    monkeypatch.setattr(benchmark, "main", run)
+    monkeypatch.setattr(benchmark, "plan", plan)
+    with pytest.raises(SystemExit):  # nothing finished: "No finished run"
+        finetune.main(["--datasets", "mini-d4rl/walker2d/medium-v0", "--rows", "rlad_sac", "--seeds", "3"])
+    assert ran == [("rlad_sac", "mini-d4rl/walker2d/medium-v0", "3")]
+    assert planned == [(finetune.DATASETS, "0,1,2,3")] * 2  # the offline-then-online grid and the scratch grid
