@@ -22,7 +22,7 @@ from stable_baselines3 import SAC
 
 from sb3_rlad import OfflineReplayBuffer, train
 from sb3_rlad.common.env_util import UnsafeEnvSpecError, registered_spec
-from sb3_rlad.common.safe_load import UnsafeModelFileError
+from sb3_rlad.common.safe_load import ModelClassError, UnsafeModelFileError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import BaseDetector, DeepSVDD, DetectorFileError, PyODDetector, load_detector, make_detector
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
@@ -503,3 +503,23 @@ def test_the_cli_refuses_a_tampered_zip_in_one_line_and_runs_nothing(tmp_path: P
         train.main(argv)
     assert exit_info.value.code == 2 and not (tmp_path / "ran").exists()
     assert "agent.zip holds 'extra' as a pickled object" in capsys.readouterr().err
+
+
+def test_a_zip_of_another_algorithm_is_refused_naming_both(saved_model: Path, tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture) -> None:  # fmt: skip
+    """SB3 would load the OfflineSAC zip into RLADSAC, its RLAD settings silently at their defaults."""
+    for trusted in (False, True):
+        with pytest.raises(ModelClassError, match=r"model.zip was saved by OfflineSAC, not by RLADSAC: load it with Off"):
+            RLADSAC.load(saved_model, device="cpu", trusted=trusted)
+    assert OfflineSAC.load(saved_model, device="cpu").num_timesteps == 5
+    make_pendulum_dataset(n_steps=200, seed=0)
+    agent = OfflineSAC("MlpPolicy", dataset=PENDULUM_DATASET_ID, device="cpu", policy_kwargs=small_net(), batch_size=8)
+    agent.save(tmp_path / "agent.zip")
+    argv = ["--algo", "rlad_sac", "--env", PENDULUM_DATASET_ID, "-i", str(tmp_path / "agent.zip"), "-n", "5",
+            "--eval-freq", "0", "-f", str(tmp_path / "logs"), "--seed", "0", "--verbose", "0"]  # fmt: skip
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(argv)
+    assert exit_info.value.code == 2 and not list((tmp_path / "logs").glob("rlad_sac/*"))  # no run folder left
+    assert "was saved by OfflineSAC, not by RLADSAC: load it with OfflineSAC.load() (on the command line: --algo sac)" in (
+        capsys.readouterr().err
+    )

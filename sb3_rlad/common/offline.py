@@ -26,7 +26,7 @@ from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step,
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.safe_load import LITERALS_KEY, literal_objects, safe_custom_objects
+from sb3_rlad.common.safe_load import LITERALS_KEY, check_saved_algorithm, literal_objects, safe_custom_objects
 from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.common.validation import is_finite_number
 
@@ -649,6 +649,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         buffer = None if dataset is None else as_offline_buffer(dataset, device)
         if buffer is not None:
             env = _dataset_env(buffer, env)
+        check_saved_algorithm(cls, path)
         if not trusted:
             custom_objects = {**safe_custom_objects(cls, path), **(custom_objects or {})}
         model = super().load(path, env=env, device=device, custom_objects=custom_objects, **kwargs)

@@ -38,12 +38,25 @@ class UnsafeModelFileError(ValueError):
     """A model zip holds an object that can only be loaded by running its pickle."""
 
 
+class ModelClassError(ValueError):
+    """
+    A model zip was saved by another algorithm than the one loading it.
+
+    :param message: What is wrong
+    :param saved: Class name of the algorithm that saved the zip
+    """
+
+    def __init__(self, message: str, saved: str):
+        super().__init__(message)
+        self.saved = saved
+
+
 def literal_objects(model: BaseAlgorithm) -> dict[str, Any]:
     """
     :param model: A model about to be saved
     :return: JSON literals of the model's objects that SB3 pickles, from which :func:`safe_custom_objects` rebuilds them
     """
-    literals: dict[str, Any] = {"policy_class": _qualified_name(model.policy_class)}
+    literals: dict[str, Any] = {"algorithm": type(model).__name__, "policy_class": _qualified_name(model.policy_class)}
     for key in ("observation_space", "action_space"):
         space = getattr(model, key)
         if isinstance(space, spaces.Box):
@@ -61,6 +74,22 @@ def literal_objects(model: BaseAlgorithm) -> dict[str, Any]:
     if policy_kwargs is not None:
         literals["policy_kwargs"] = policy_kwargs
     return literals
+
+
+def check_saved_algorithm(algorithm: type[BaseAlgorithm], path: Any) -> None:
+    """
+    Refuse a zip that another algorithm saved (SB3 would load an SAC zip into an RLAD class, its missing settings
+    taking their defaults). Zips without the record (SB3's own, older sb3-rlad versions) are not checked.
+
+    :param algorithm: The class loading the zip
+    :param path: The zip: a path (``.zip`` may be left out, as in SB3) or a binary file object
+    :raise ModelClassError: When the zip records another algorithm
+    """
+    name, data = _read_data(path)
+    literals = data.get(LITERALS_KEY)
+    saved = literals.get("algorithm") if isinstance(literals, dict) else None
+    if saved is not None and saved != algorithm.__name__:
+        raise ModelClassError(f"{name} was saved by {saved}, not by {algorithm.__name__}: load it with {saved}.load()", saved)
 
 
 def safe_custom_objects(algorithm: type[BaseAlgorithm], path: Any) -> dict[str, Any]:

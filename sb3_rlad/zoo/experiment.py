@@ -20,7 +20,7 @@ from sb3_rlad.common.callbacks import OfflineEvalCallback
 from sb3_rlad.common.env_util import UnsafeEnvSpecError
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.safe_load import UnsafeModelFileError
+from sb3_rlad.common.safe_load import ModelClassError, UnsafeModelFileError
 from sb3_rlad.detectors import DetectorFileError
 from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo.algos import ALGOS
@@ -215,9 +215,13 @@ def _make_model(
             )
         except ValueError as error:  # the constructor's checks of a hyperparameter's value
             raise ConfigError(f"{args.algo}: {error}") from error
-    model = algo_class.load(
-        start.model_path, dataset=buffer, device=args.device, verbose=args.verbose, trusted=args.trust_files
-    )
+    try:
+        model = algo_class.load(
+            start.model_path, dataset=buffer, device=args.device, verbose=args.verbose, trusted=args.trust_files
+        )
+    except ModelClassError as error:
+        names = [name for name, algorithm in ALGOS.items() if algorithm.__name__ == error.saved]
+        raise ConfigError(f"{error}" + (f" (on the command line: --algo {names[0]})" if names else "")) from error
     online = online_transitions_path(start.model_path)
     if model.finetune_start is not None and online.is_file():
         model.load_replay_buffer(online)
