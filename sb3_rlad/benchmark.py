@@ -45,7 +45,7 @@ from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.backends import Display, Job, Outcome, run_local, run_ray
 from sb3_rlad.zoo.config import ConfigError
 from sb3_rlad.zoo.experiment import run_hyperparams
-from sb3_rlad.zoo.runs import find_run, is_locked, list_runs, run_slug, same_config
+from sb3_rlad.zoo.runs import CONFIG_FILE, find_run, is_locked, list_runs, run_slug, same_arguments, same_config
 
 MUJOCO_TASKS = [
     f"mini-d4rl/{env}/{level}-v0"
@@ -143,7 +143,7 @@ def finished_run(job: Job) -> Path | None:
     hyperparams, algo_folder, slug, evaluation = _run_lookup(job.argv)
     while True:
         folder = find_run(algo_folder, slug, hyperparams, arguments=evaluation)
-        running = any(same_config(partial, hyperparams) and _held(partial) for partial in list_runs(algo_folder, slug, True))
+        running = any(_running(partial, hyperparams, evaluation) for partial in list_runs(algo_folder, slug, True))
         if folder is not None or not running:
             return folder
         time.sleep(RUNNING_POLL_SECONDS)
@@ -157,6 +157,17 @@ def _run_lookup(argv: Sequence[str]) -> tuple[dict[str, Any], Path, str, dict[st
     train_args = train.make_parser().parse_args(argv)
     evaluation = {"eval_freq": train_args.eval_freq, "eval_episodes": train_args.eval_episodes}
     return run_hyperparams(train_args), Path(train_args.log_folder) / train_args.algo, run_slug(train_args.env), evaluation
+
+
+def _running(partial: Path, hyperparams: dict[str, Any], evaluation: dict[str, Any]) -> bool:
+    """
+    :return: Whether a live process runs the partial folder with these hyperparameters and evaluation settings, or
+        has only just started it (its run files are not written yet: look again)
+    """
+    if not _held(partial):
+        return False
+    written = (partial / CONFIG_FILE).is_file()
+    return not written or (same_config(partial, hyperparams) and same_arguments(partial, evaluation))
 
 
 def _held(partial: Path) -> bool:

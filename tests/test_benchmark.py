@@ -202,6 +202,23 @@ def test_a_run_another_invocation_finished_or_is_running_is_not_run_again(
     assert outcome.folder == folder and outcome.attempts == 0 and done_at >= finished_at[0]
     assert list_runs(logs / "sac", SLUG) == [folder] and not log.exists()
 
+    class NoWait:
+        @staticmethod
+        def sleep(seconds: float) -> None:
+            raise AssertionError("waited for the run")
+
+    # Running with other evaluation settings: another run, not waited for; just started (no run files yet): waited for
+    monkeypatch.setattr(benchmark, "time", NoWait)
+    (stale_job,) = stale_jobs
+    partial = folder.rename(folder.with_name(folder.name + PARTIAL_SUFFIX))
+    arguments = yaml.safe_load((partial / "args.yml").read_text())
+    (partial / "args.yml").write_text(yaml.safe_dump({**arguments, "eval_episodes": arguments["eval_episodes"] + 1}))
+    with run_lock(partial):
+        assert benchmark.finished_run(stale_job) is None
+        (partial / "config.yml").unlink()
+        with pytest.raises(AssertionError, match="waited for the run"):
+            benchmark.finished_run(stale_job)
+
 
 def test_the_score_script_rewrites_the_whole_grids_table_after_every_seed(monkeypatch: pytest.MonkeyPatch) -> None:
     """A run of some rows and seeds (here CQL, seeds 1-2) leaves a table of every finished run, not of its own only."""
