@@ -288,8 +288,8 @@ def test_a_run_that_cannot_start_leaves_no_folder(conf: Path, tmp_path: Path, ca
     missing = tmp_path / "missing.pt"
     message = refusal(train.main, train_args(conf, tmp_path, "--detector", str(missing)), capsys)
     assert message.startswith("python -m sb3_rlad.train: error: ") and str(missing) in message
-    with pytest.raises(ValueError, match="batch_size must be a whole number >= 1, got 0"):
-        train.main(train_args(conf, tmp_path, "-params", "batch_size:0"))
+    message = refusal(train.main, train_args(conf, tmp_path, "-params", "batch_size:0"), capsys)
+    assert message == "python -m sb3_rlad.train: error: rlad_sac: batch_size must be a whole number >= 1, got 0\n"
     assert not list((tmp_path / "rlad_sac").iterdir())
 
 
