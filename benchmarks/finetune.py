@@ -57,8 +57,8 @@ def run_grids(args: argparse.Namespace) -> pd.DataFrame:
     shared = ["--eval-freq", str(args.eval_freq), "--eval-episodes", "10", "--save-freq", "10000",
               "--max-workers", str(args.max_workers), "--finetune-steps", str(args.online_steps)]  # fmt: skip
     # The tables cover the default datasets and seeds and those given, whichever part this invocation runs
-    table_datasets = ",".join(dict.fromkeys([*DATASETS.split(","), *args.datasets.split(",")]))
-    table_seeds = ",".join(map(str, sorted({*benchmark.parse_seeds(DEFAULT_SEEDS), *benchmark.parse_seeds(args.seeds)})))
+    table_datasets = benchmark.union(DATASETS, ",".join(benchmark.parse_datasets(args.datasets)))
+    table_seeds = benchmark.seed_union(DEFAULT_SEEDS, args.seeds)
     if args.aggregate_only:
         rows = []
     finetuned = [row for row in FINETUNED.split(",") if row in rows]

@@ -53,19 +53,14 @@ def main(argv: Sequence[str] | None = None) -> None:
               "--eval-freq", "5000", "--eval-episodes", "10", "--save-freq", "10000"]  # fmt: skip
     # The table covers the whole grid (the default rows, datasets and seeds, and those given), whichever part this
     # invocation runs: it is rewritten after every seed, so an interrupted grid leaves a table of all finished runs
-    seeds = sorted({*benchmark.parse_seeds(DEFAULT_SEEDS), *benchmark.parse_seeds(args.seeds)})
-    table = ["--algos", _union(ALGOS, args.algos), "--seeds", ",".join(map(str, seeds)), "--aggregate-only",
-             "--datasets", ",".join(dict.fromkeys(benchmark.parse_datasets(f"{DATASETS},{args.datasets}")))]  # fmt: skip
+    datasets = benchmark.union(DATASETS, ",".join(benchmark.parse_datasets(args.datasets)))
+    table = ["--algos", benchmark.union(ALGOS, args.algos), "--datasets", datasets,
+             "--seeds", benchmark.seed_union(DEFAULT_SEEDS, args.seeds), "--aggregate-only"]  # fmt: skip
     for seed in benchmark.parse_seeds(args.seeds):
         # A run that failed (a DivergenceError stops a run) is named by the runner, which then exits; the seeds go on
         with contextlib.suppress(SystemExit):
             benchmark.main([*shared, "--algos", args.algos, "--datasets", args.datasets, "--seeds", str(seed)])
         benchmark.main([*shared, *table])
-
-
-def _union(default: str, given: str) -> str:
-    """:return: The comma-separated items of both lists, each once, the default's first"""
-    return ",".join(dict.fromkeys([*default.split(","), *given.split(",")]))
 
 
 if __name__ == "__main__":

@@ -75,6 +75,22 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def union(*lists: str) -> str:
+    """
+    :param lists: Comma-separated lists (algorithms, dataset ids)
+    :return: Their items as one comma-separated list, each once, in order of first appearance
+    """
+    return ",".join(dict.fromkeys(item for text in lists for item in text.split(",")))
+
+
+def seed_union(*texts: str) -> str:
+    """
+    :param texts: Seeds as :func:`parse_seeds` reads them
+    :return: All their seeds, each once, in ascending order
+    """
+    return ",".join(map(str, sorted({seed for text in texts for seed in parse_seeds(text)})))
+
+
 def parse_datasets(text: str) -> list[str]:
     """
     :param text: Comma-separated dataset ids and preset names (:data:`PRESETS`)

@@ -16,6 +16,10 @@ from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.zoo.backends import Display, Evaluated, Event
 from sb3_rlad.zoo.runs import PARTIAL_SUFFIX, find_run, list_runs, run_lock
 
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+import finetune
+import scores
+
 SLUG = "sb3-rlad-pendulum-random-v0"
 TINY = {"n_timesteps": 1000, "policy": "MlpPolicy", "batch_size": 64, "policy_kwargs": {"net_arch": [32, 32]}}
 TINY_RLAD = {**TINY, "detector_kwargs": {"hidden_sizes": [16], "rep_dim": 4}, "detector_fit_kwargs": {"epochs": 1}}
@@ -44,6 +48,8 @@ def test_grid_parsing() -> None:
         PENDULUM_DATASET_ID,
         "mini-d4rl/hopper/medium-v0",
     ]
+    assert benchmark.union("sac,bc,iql", "cql,bc") == "sac,bc,iql,cql"
+    assert benchmark.seed_union("0-2", "4,1-3") == "0,1,2,3,4"
 
 
 def hand_summary(logs: Path) -> dict[tuple[str, str, str], tuple[float, float]]:
@@ -222,9 +228,6 @@ def test_a_run_another_invocation_finished_or_is_running_is_not_run_again(
 
 def test_the_score_script_rewrites_the_whole_grids_table_after_every_seed(monkeypatch: pytest.MonkeyPatch) -> None:
     """A run of some rows and seeds (here CQL, seeds 1-2) leaves a table of every finished run, not of its own only."""
-    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
-    import scores
-
     calls: list[dict[str, str | bool]] = []
 
     def record(argv: list[str]) -> None:
@@ -245,9 +248,6 @@ def test_the_score_script_rewrites_the_whole_grids_table_after_every_seed(monkey
 
 def test_the_finetune_script_tables_cover_the_default_datasets_and_seeds(monkeypatch: pytest.MonkeyPatch) -> None:
     """Fine-tuning one more dataset (walker2d, seed 3) keeps the other datasets' and seeds' runs in the tables."""
-    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
-    import finetune
-
     ran: list[tuple[str, str, str]] = []
     planned: list[tuple[str, str]] = []
 
