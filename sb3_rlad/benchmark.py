@@ -245,6 +245,18 @@ def write_results(runs: pd.DataFrame, folder: Path) -> pd.DataFrame:
     return summary
 
 
+def say(text: str) -> None:
+    """
+    Print ``text``; once the reader of standard output has gone (``| head``), print nothing more and go on.
+
+    :param text: The line(s) to print
+    """
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
 def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     """
     :param argv: Command-line arguments (default: ``sys.argv[1:]``)
@@ -262,22 +274,23 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
         parser.exit(2, f"{parser.prog}: error: {error}\n")
     total = len(jobs) + len(finished)
     if args.aggregate_only:
-        print(f"{total} runs: {len(finished)} finished, {len(jobs)} left out (--aggregate-only)")
+        say(f"{total} runs: {len(finished)} finished, {len(jobs)} left out (--aggregate-only)")
         jobs = []
     else:
-        print(f"{total} runs: {len(finished)} already finished, {len(jobs)} to do on the {args.backend} backend")
-    with Display(len(jobs), len(finished)) as display:
-        outcomes = execute(args, jobs, display)
+        say(f"{total} runs: {len(finished)} already finished, {len(jobs)} to do on the {args.backend} backend")
+    outcomes = []
+    if jobs:  # no display otherwise: rich exits on a closed pipe (``| head``), before the tables are written
+        with Display(len(jobs), len(finished)) as display:
+            outcomes = execute(args, jobs, display)
     done = finished + [(o.job.algo, o.job.dataset, o.job.seed, o.folder) for o in outcomes if o.folder is not None]
     failed = [outcome for outcome in outcomes if outcome.folder is None]
     for outcome in failed:
-        print(f"FAILED: {outcome.job.name} (python -m sb3_rlad.train {' '.join(outcome.job.argv)})\n{outcome.error}")
+        say(f"FAILED: {outcome.job.name} (python -m sb3_rlad.train {' '.join(outcome.job.argv)})\n{outcome.error}")
     if not done:
         parser.exit(1, "No finished run to aggregate\n")
     output = Path(args.log_folder) / "benchmark"
     summary = write_results(run_table(done), output)
-    print(f"\nNormalized scores (mean ± std over seeds), written to {output}:\n")
-    print(markdown_table(summary))
+    say(f"\nNormalized scores (mean ± std over seeds), written to {output}:\n\n{markdown_table(summary)}")
     if failed:
         sys.exit(1)
     return summary

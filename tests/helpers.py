@@ -1,5 +1,6 @@
 """Small pieces several test modules share."""
 
+import os
 from typing import Any
 
 import gymnasium as gym
@@ -12,6 +13,13 @@ from sb3_rlad.detectors import DeepSVDD
 # A detector small and quick enough for tests, and how to fit it
 SMALL_SVDD: dict[str, Any] = {"hidden_sizes": (16,), "rep_dim": 4}
 DETECTOR_FIT: dict[str, Any] = {"epochs": 1, "batch_size": 256}
+
+
+def current_umask() -> int:
+    """:return: The process's umask (read by setting it, then set back)"""
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return umask
 
 
 def small_net(**extra: Any) -> dict[str, Any]:

@@ -1,6 +1,8 @@
 """python -m sb3_rlad.benchmark: grid, skipping finished runs, retries, and the aggregated table, on both backends."""
 
 import argparse
+import os
+import subprocess
 import sys
 import threading
 import time
@@ -109,6 +111,15 @@ def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: 
     assert "6 runs: 4 finished, 2 left out (--aggregate-only)" in capsys.readouterr().out
     pd.testing.assert_frame_equal(partial, summary)
     assert len(list_runs(logs / "sac", SLUG)) == 2
+
+    # Aggregated into a pipe that is closed at once (``| head -1``): the tables are still written
+    (output / "summary.csv").unlink()
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    argv = [sys.executable, "-m", "sb3_rlad.benchmark", *bench_args(confs, logs), "--aggregate-only"]
+    subprocess.run(argv, stdout=write_end, stderr=subprocess.DEVNULL, timeout=120, check=True)
+    os.close(write_end)
+    pd.testing.assert_frame_equal(pd.read_csv(output / "summary.csv"), summary, check_dtype=False)
 
 
 def test_ray_benchmark_table_equals_a_hand_computation(

@@ -1,3 +1,4 @@
+import stat
 from importlib.metadata import PackageNotFoundError
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from sb3_rlad.detectors.evaluation import detection_auroc
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY
 from sb3_rlad.rlad import score_weighting
 
-from helpers import RecordingDetector
+from helpers import RecordingDetector, current_umask
 
 OBS_DIM, ACTION_DIM = 7, 3
 SMALL_SVDD: dict[str, Any] = {"hidden_sizes": (32,), "rep_dim": 8}
@@ -303,7 +304,8 @@ def test_save_load_round_trip(detector: BaseDetector, tmp_path: Path) -> None:
     assert loaded.calibration_stats == detector.calibration_stats
     data = gaussian_pairs(300, seed=11)
     assert th.equal(loaded.score(*data), detector.score(*data))
-    assert not list(tmp_path.glob(".tmp-*")), "the atomic write must not leave its temporary file"
+    assert [file.name for file in tmp_path.iterdir()] == ["detector.pt"], "the atomic write left its temporary file"
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~current_umask()  # as a plain open(path, "w") gives
 
 
 def test_file_is_readable_with_weights_only(detector: BaseDetector, tmp_path: Path) -> None:

@@ -5,6 +5,7 @@ datasets (property-based, with Hypothesis).
 
 import json
 import re
+import stat
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from test_zoo_cli import SLUG, Crash, train_args
 
 from sb3_rlad import OfflineReplayBuffer, evaluate, train
 from sb3_rlad.common.callbacks import OfflineEvalCallback
+from sb3_rlad.common.files import write_text
 from sb3_rlad.common.offline import DivergenceError
 from sb3_rlad.common.overrides import ConfigError
 from sb3_rlad.common.reference_scores import ReferenceScores
@@ -32,7 +34,7 @@ from sb3_rlad.zoo import experiment
 from sb3_rlad.zoo.config import resolve_hyperparams
 from sb3_rlad.zoo.runs import run_lock
 
-from helpers import ACTION_SPACE, OBS_SPACE, Bandit, bandit_dataset, small_net
+from helpers import ACTION_SPACE, OBS_SPACE, Bandit, bandit_dataset, current_umask, small_net
 
 
 def test_a_file_named_like_a_detector_does_not_replace_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -297,6 +299,18 @@ def test_tensorboard_events_are_named_as_the_finished_run(conf: Path, tmp_path: 
     pytest.importorskip("tensorboard")
     train.main(train_args(conf, tmp_path / "logs", "-n", "100", "-tb", str(tmp_path / "tb")))
     assert [path.name for path in (tmp_path / "tb" / SLUG).iterdir()] == [f"{SLUG}_1"]
+
+
+def test_a_written_file_gets_the_permissions_of_a_plain_write(tmp_path: Path) -> None:
+    # The atomic write's temporary file is private (mkstemp): renamed as it is, results would be unreadable to others
+    fresh, existing = tmp_path / "fresh.txt", tmp_path / "existing.txt"
+    existing.write_text("old")
+    existing.chmod(0o640)
+    write_text(fresh, "new")
+    write_text(existing, "new")
+    assert stat.S_IMODE(fresh.stat().st_mode) == 0o666 & ~current_umask()
+    assert stat.S_IMODE(existing.stat().st_mode) == 0o640
+    assert existing.read_text() == "new"
 
 
 def test_a_run_started_over_keeps_the_users_files(conf: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,17 +1,23 @@
 """Writing files so that a path only ever names a complete file."""
 
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+# Read once: os.umask can only be read by setting it, which would race with other threads creating files
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 @contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
     """
     A temporary path beside ``path`` to write to: when the block ends without an error it is flushed to disk and
-    renamed over ``path``; after an error it is removed and ``path`` is left as it was.
+    renamed over ``path``, with the permissions a plain ``open(path, "w")`` would give (``path``'s own if it exists,
+    else those the umask allows); after an error it is removed and ``path`` is left as it was.
 
     :param path: The destination file (its folder is created if needed)
     :param suffix: Ending of the temporary name; default: ``path``'s own (``np.savez`` and SB3's ``save()``
@@ -29,10 +35,19 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         yield partial
         with open(partial, "rb") as file:
             os.fsync(file.fileno())
+        os.chmod(partial, _plain_file_mode(path))
         os.replace(partial, path)
     except BaseException:
         partial.unlink(missing_ok=True)
         raise
+
+
+def _plain_file_mode(path: Path) -> int:
+    """:return: The permissions ``open(path, "w")`` leaves ``path`` with (``mkstemp`` makes its files private)"""
+    try:
+        return stat.S_IMODE(path.stat().st_mode)
+    except FileNotFoundError:
+        return 0o666 & ~_UMASK
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
