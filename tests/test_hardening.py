@@ -18,6 +18,7 @@ import test_zoo_cli
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from stable_baselines3.common import base_class
 from stable_baselines3.common.monitor import Monitor
 from test_zoo_cli import SLUG, Crash, train_args
 
@@ -34,7 +35,7 @@ from sb3_rlad.zoo import experiment
 from sb3_rlad.zoo.config import resolve_hyperparams
 from sb3_rlad.zoo.runs import run_lock
 
-from helpers import ACTION_SPACE, OBS_SPACE, Bandit, bandit_dataset, current_umask, small_net
+from helpers import ACTION_SPACE, OBS_SPACE, Bandit, bandit_dataset, current_umask, make, small_net
 
 
 def test_a_file_named_like_a_detector_does_not_replace_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -313,14 +314,36 @@ def test_a_written_file_gets_the_permissions_of_a_plain_write(tmp_path: Path) ->
     assert existing.read_text() == "new"
 
 
+def test_an_interrupted_save_leaves_the_zip_that_was_there(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    model = make(OfflineSAC, bandit_dataset(noise=0.1, n=500))
+    model.save(tmp_path / "agent")  # as in SB3: a name without an ending gets ".zip"
+    saved = (tmp_path / "agent.zip").read_bytes()
+    assert stat.S_IMODE((tmp_path / "agent.zip").stat().st_mode) == 0o666 & ~current_umask()
+
+    def interrupted(save_path: Any, **_: Any) -> None:
+        Path(save_path).write_bytes(saved[:100])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(base_class, "save_to_zip_file", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        model.save(tmp_path / "agent.zip")
+    assert (tmp_path / "agent.zip").read_bytes() == saved
+    assert [file.name for file in tmp_path.iterdir()] == ["agent.zip"]
+
+
 def test_a_run_started_over_keeps_the_users_files(conf: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     argv = train_args(conf, tmp_path, "--save-freq", "1000")
     interrupt(monkeypatch, argv, at_step=150)  # before any checkpoint
     partial = tmp_path / "rlad_sac" / f"{SLUG}_1.partial"
     (partial / "notes.txt").write_text("why this run")
     (partial / "plots").mkdir()
+    # The temporaries of a checkpoint save killed midway (the model's atomic save inside the run's)
+    leftovers = [".rl_model_100_steps.zip.k9x.zip", "..rl_model_100_steps.zip.k9x.zip.q2w.zip"]
+    for name in leftovers:
+        (partial / name).write_bytes(b"PK")
     folder = train.main(argv)
     assert (folder / "notes.txt").read_text() == "why this run" and (folder / "plots").is_dir()
+    assert not [name for name in leftovers if (folder / name).exists()]
     np.testing.assert_array_equal(np.load(folder / "evaluations.npz")["timesteps"], [100, 200])
 
 

@@ -1,6 +1,8 @@
 """Training SB3 off-policy algorithms from an offline dataset, without environment interaction."""
 
+import os
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeAlias, TypeVar
 
 import minari
@@ -23,6 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 from sb3_rlad.common.entropy import check_ent_coef
 from sb3_rlad.common.env_util import make_env
 from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, unsupported_reason
+from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
@@ -407,15 +410,21 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
 
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
         """
-        Save the SB3 zip, after checking that training has not diverged.
+        Save the SB3 zip, after checking that training has not diverged. A file path is written atomically (an
+        interrupted save leaves the file that was there); as in SB3, a name without an ending gets ``.zip``.
 
-        :param path: Path of the zip
+        :param path: Path of the zip, or a file object
         :param exclude: Names of parameters to leave out, as in SB3
         :param include: Names of parameters to add, as in SB3
         """
         self.check_divergence()
         setattr(self, LITERALS_KEY, literal_objects(self))
-        super().save(path, exclude, include)
+        if not isinstance(path, str | os.PathLike):
+            super().save(path, exclude, include)
+            return
+        path = Path(path)
+        with atomic_path(path if path.suffix else Path(f"{path}.zip")) as partial:
+            super().save(partial, exclude, include)
 
     def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
         """

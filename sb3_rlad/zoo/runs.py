@@ -151,8 +151,8 @@ def remove_run_files(partial: Path, slug: str) -> None:
     :param slug: The dataset slug, which names the final model
     """
     patterns = [*RUN_FILES, f"{slug}.zip", f"{slug}.detector.pt", f"{slug}.online.pt"]
-    # atomic_path's temporaries, left by a killed process: ".<name>.<random>"
-    for pattern in [*patterns, *(f".{pattern}.*" for pattern in patterns)]:
+    # atomic_path's temporaries, left by a killed process: ".<name>.<random>", nested when a save inside is atomic too
+    for pattern in [*patterns, *(f".*{pattern}.*" for pattern in patterns)]:
         for path in partial.glob(pattern):
             if path.is_file():
                 path.unlink()
