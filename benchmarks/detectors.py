@@ -28,6 +28,7 @@ from stable_baselines3.common.distributions import SquashedDiagGaussianDistribut
 from stable_baselines3.common.logger import configure
 
 from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad.common.files import write_text
 from sb3_rlad.detectors import BaseDetector, make_detector
 from sb3_rlad.detectors.evaluation import Scorer, detection_auroc
 
@@ -226,10 +227,7 @@ def main() -> None:
         seconds = million_pair_fit_seconds(args.fit_threads)
         result["deep_svdd_1m_x_23_fit_s"] = round(seconds, 1)
         print(f"Deep SVDD fit on 1,000,000 x 23 pairs ({args.fit_threads} threads): {seconds:.1f} s")
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    tmp_path = args.output.with_suffix(".json.tmp")
-    tmp_path.write_text(json.dumps(result, indent=2))
-    tmp_path.replace(args.output)
+    write_text(args.output, json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":

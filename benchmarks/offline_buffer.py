@@ -28,6 +28,7 @@ from minari.data_collector import EpisodeBuffer
 from stable_baselines3.common.buffers import ReplayBuffer
 
 from sb3_rlad import OfflineReplayBuffer
+from sb3_rlad.common.files import write_text
 
 RESULTS = Path(__file__).parent / "results" / "offline_buffer.json"
 OBS_DIM, ACTION_DIM, EPISODE_LENGTH = 17, 6, 1000
@@ -161,10 +162,7 @@ def main() -> None:
         "torch_threads": 1,
         "cpu_count": os.cpu_count(),
     }
-    RESULTS.parent.mkdir(exist_ok=True)
-    tmp_path = RESULTS.with_suffix(".json.tmp")
-    tmp_path.write_text(json.dumps(result, indent=2))
-    tmp_path.replace(RESULTS)
+    write_text(RESULTS, json.dumps(result, indent=2))
     print(markdown_table(rows))
     print(
         f"SB3 ReplayBuffer.sample({BATCH_SIZE}) on {args.transitions:,} transitions: "

@@ -90,7 +90,8 @@ def test_ood_extractor_rejects_bad_settings() -> None:
 
 def test_ood_result_round_trip(tmp_path: Path) -> None:
     pairs = StateActionSet("D_ood", np.ones((3, 2), np.float32), np.zeros((3, 1), np.float32))
-    OODResult(pairs, np.array([1.0, 2.0, 3.0]), 0.5, 0.05, 10).save(tmp_path / "ood.npz")
+    OODResult(pairs, np.array([1.0, 2.0, 3.0]), 0.5, 0.05, 10).save(tmp_path / "ood")  # ".npz" added, as np.savez does
+    assert [file.name for file in tmp_path.iterdir()] == ["ood.npz"]  # and no temporary left
     loaded = OODResult.load(tmp_path / "ood.npz")
     np.testing.assert_array_equal(loaded.ood.observations, pairs.observations)
     assert (loaded.threshold, loaded.max_train_variance, loaded.n_candidates) == (0.5, 0.05, 10)

@@ -33,6 +33,7 @@ from sb3_rlad.analysis.qvalues import (
     summary_table,
     train_qstar,
 )
+from sb3_rlad.common.files import write_text
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.detectors import DetectorFileError
 
@@ -165,8 +166,8 @@ def _qdiff(args: argparse.Namespace) -> None:
     output = Path(args.output)
     figure = plot_weight_q_difference(table, output / "qdiff_weights.png")
     summary = summary_table(table)
-    summary.to_csv(output / "qdiff_summary.csv")
-    (output / "qdiff_summary.md").write_text(summary_markdown(summary))
+    write_text(output / "qdiff_summary.csv", summary.to_csv())
+    write_text(output / "qdiff_summary.md", summary_markdown(summary))
     print(summary.to_string(float_format=lambda value: f"{value:.3f}"))
     print(f"wrote {figure}, {figure.with_suffix('.csv')}, {output / 'qdiff_summary.csv'}, {output / 'qdiff_summary.md'}")
 

@@ -17,6 +17,7 @@ import torch as th
 from torch import nn
 
 from sb3_rlad.analysis.qvalues import StateActionSet, scale_actions
+from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.datasets.writing import collect_random_episodes, seeded_rng
 from sb3_rlad.detectors.base import BaseDetector, TrainingConfig
@@ -108,10 +109,15 @@ class OODResult:
 
     def save(self, path: str | Path) -> None:
         """
-        Write an ``.npz`` (plain arrays, no pickle) that :meth:`load` reads.
+        Write an ``.npz`` (plain arrays, no pickle) that :meth:`load` reads, atomically.
 
-        :param path: The file
+        :param path: The file (``.npz`` is appended to a name without it, as ``np.savez`` does)
         """
+        path = Path(path)
+        with atomic_path(path if path.name.endswith(".npz") else Path(f"{path}.npz")) as partial:
+            self._save_arrays(partial)
+
+    def _save_arrays(self, path: Path) -> None:
         np.savez(
             path,
             observations=self.ood.observations,
