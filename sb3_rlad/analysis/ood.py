@@ -115,18 +115,15 @@ class OODResult:
         """
         path = Path(path)
         with atomic_path(path if path.name.endswith(".npz") else Path(f"{path}.npz")) as partial:
-            self._save_arrays(partial)
-
-    def _save_arrays(self, path: Path) -> None:
-        np.savez(
-            path,
-            observations=self.ood.observations,
-            actions=self.ood.actions,
-            variances=self.variances,
-            threshold=self.threshold,
-            max_train_variance=self.max_train_variance,
-            n_candidates=self.n_candidates,
-        )
+            np.savez(
+                partial,
+                observations=self.ood.observations,
+                actions=self.ood.actions,
+                variances=self.variances,
+                threshold=self.threshold,
+                max_train_variance=self.max_train_variance,
+                n_candidates=self.n_candidates,
+            )
 
     @classmethod
     def load(cls, path: str | Path, name: str = "D_ood") -> "OODResult":
