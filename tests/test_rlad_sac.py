@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import SAC
+from stable_baselines3.common import base_class
 from stable_baselines3.common.logger import configure
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.common.losses import weighted_mse
 from sb3_rlad.common.offline import DivergenceError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
-from sb3_rlad.detectors import DeepSVDD
+from sb3_rlad.detectors import DeepSVDD, DetectorFileError
 from sb3_rlad.rlad import detector_path
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.sac import OfflineSAC
@@ -126,6 +127,39 @@ def test_detector_by_name_is_fitted_saved_and_loaded(pendulum: OfflineReplayBuff
         RLADSAC.load(tmp_path / "model.zip", device="cpu")
     explicit = RLADSAC.load(tmp_path / "model.zip", device="cpu", detector=model.detector)
     assert explicit.detector is not None
+
+
+def test_a_save_interrupted_between_detector_and_zip_is_refused_at_load(
+    pendulum: OfflineReplayBuffer, svdd: DeepSVDD, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    model = make_rlad(pendulum, detector=svdd)
+    model.learn(2)
+    path = tmp_path / "model.zip"
+    model.save(path)
+    first = (tmp_path / "model.detector.pt").read_bytes()
+    model.save(path)
+    assert (tmp_path / "model.detector.pt").read_bytes() == first  # an unchanged detector writes the same file
+    refitted = DeepSVDD(**SMALL_SVDD).fit(pendulum, seed=1, device="cpu", **DETECTOR_FIT)
+    model.set_detector(refitted)
+
+    def interrupted(*_: Any, **__: Any) -> None:
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:
+        patch.setattr(base_class, "save_to_zip_file", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            model.save(path)
+    assert (tmp_path / "model.detector.pt").read_bytes() != first  # the detector went first, the zip is the old one
+    with pytest.raises(DetectorFileError, match=r"model.detector.pt is not the one .*model.zip was saved with"):
+        RLADSAC.load(path, device="cpu")
+    forced = RLADSAC.load(path, device="cpu", detector=tmp_path / "model.detector.pt")
+    probe = pendulum.sample(16)
+    assert forced.detector is not None
+    th.testing.assert_close(forced.detector.score(probe.observations, probe.actions),
+                            refitted.score(probe.observations, probe.actions))  # fmt: skip
+
+    model.save(path)  # a completed save pairs them again
+    assert RLADSAC.load(path, device="cpu").detector_file_sha256 == model.detector_file_sha256
 
 
 def test_detector_of_another_dimension_is_refused(pendulum: OfflineReplayBuffer) -> None:

@@ -1,5 +1,6 @@
 """Writing files so that a path only ever names a complete file."""
 
+import hashlib
 import os
 import stat
 import tempfile
@@ -59,3 +60,12 @@ def write_text(path: str | os.PathLike, text: str) -> None:
     """
     with atomic_path(path) as partial:
         partial.write_text(text)
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """
+    :param path: A file
+    :return: The SHA-256 of its bytes, in hexadecimal
+    """
+    with open(path, "rb") as file:
+        return hashlib.file_digest(file, "sha256").hexdigest()

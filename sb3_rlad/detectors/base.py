@@ -1,6 +1,7 @@
 """The anomaly detectors' contract and life cycle: fit, score, calibrate, save and restore."""
 
 import inspect
+import io
 import math
 import os
 import time
@@ -232,7 +233,8 @@ class BaseDetector(nn.Module, ABC):
     def save(self, path: str | os.PathLike) -> None:
         """
         Write the detector to one ``.pt`` file of tensors and primitive types only, readable with
-        ``torch.load(path, weights_only=True)``; the write is atomic. Load it with ``load_detector()``.
+        ``torch.load(path, weights_only=True)``; the write is atomic, and the same fitted detector always gives the
+        same bytes. Load it with ``load_detector()``.
 
         :param path: Destination file
         """
@@ -256,8 +258,10 @@ class BaseDetector(nn.Module, ABC):
             "fit_metadata": dict(self.fit_metadata),
             "state_dict": {key: value.cpu() for key, value in self.state_dict().items()},
         }
+        contents = io.BytesIO()  # torch names its archive after the file: in memory, one detector gives one file
+        th.save(checkpoint, contents)
         with atomic_path(path) as partial:
-            th.save(checkpoint, partial)
+            partial.write_bytes(contents.getvalue())
 
     def load_checkpoint(self, checkpoint: dict[str, Any], device: th.device) -> None:
         """

@@ -7,11 +7,12 @@ from typing import Any, Literal, TypeVar
 
 import torch as th
 
+from sb3_rlad.common.files import file_sha256
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.validation import is_finite_number
-from sb3_rlad.detectors import BaseDetector, load_detector, make_detector
+from sb3_rlad.detectors import BaseDetector, DetectorFileError, load_detector, make_detector
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY, registered_detector
 from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
 
@@ -112,6 +113,8 @@ class RLADMixin(OfflineAlgorithm):
         self.detector_kwargs = detector_kwargs or {}
         self.detector_fit_kwargs = detector_fit_kwargs or {}
         self.detector: BaseDetector | None = None
+        # SHA-256 of the detector file written by the last save(): load() checks the file beside the zip against it
+        self.detector_file_sha256: str | None = None
         self._pending_detector = None if self.detector_name else detector
         if self.detector_name is not None:
             self._check_differentiable(registered_detector(self.detector_name, self.detector_kwargs))
@@ -419,7 +422,9 @@ class RLADMixin(OfflineAlgorithm):
 
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
         """
-        Save the SB3 zip, and the detector next to it (``model.zip`` -> ``model.detector.pt``).
+        Save the detector next to the zip (``model.zip`` -> ``model.detector.pt``), then the SB3 zip, which records
+        the detector file's SHA-256: each write is atomic, and a save interrupted between the two leaves a pair that
+        :meth:`load` refuses instead of pairing a model with another detector.
 
         :param path: Path of the zip (a file path: the detector needs a place beside it)
         :param exclude: Names of parameters to leave out, as in SB3
@@ -427,9 +432,12 @@ class RLADMixin(OfflineAlgorithm):
         """
         if not isinstance(path, str | os.PathLike):
             raise TypeError(f"{type(self).__name__}.save() needs a file path, got {type(path).__name__}")
-        super().save(Path(path), exclude, include)
+        self.check_divergence()
+        self.detector_file_sha256 = None
         if self.detector is not None:
             self.detector.save(detector_path(path))
+            self.detector_file_sha256 = file_sha256(detector_path(path))
+        super().save(Path(path), exclude, include)
 
     @classmethod
     def load(  # type: ignore[override]
@@ -458,12 +466,28 @@ class RLADMixin(OfflineAlgorithm):
             return model
         if detector is None:
             detector = detector_path(path)
-            if not detector.exists():
-                raise FileNotFoundError(
-                    f"The detector file {detector} of {path} is missing: pass detector= (a fitted detector or .pt file)"
-                )
+            _check_detector_file(detector, path, model.detector_file_sha256)
         model.set_detector(detector)
         return model
+
+
+def _check_detector_file(detector: Path, model_path: Any, sha256: str | None) -> None:
+    """
+    Refuse a missing detector file beside a zip, and one that is not the file the zip was saved with.
+
+    :param detector: The detector file beside the zip
+    :param model_path: The zip
+    :param sha256: The detector file's SHA-256 recorded in the zip (None in zips of earlier versions: not checked)
+    """
+    if not detector.exists():
+        raise FileNotFoundError(
+            f"The detector file {detector} of {model_path} is missing: pass detector= (a fitted detector or .pt file)"
+        )
+    if sha256 is not None and file_sha256(detector) != sha256:
+        raise DetectorFileError(
+            f"The detector file {detector} is not the one {model_path} was saved with (a save interrupted between the "
+            "two files, or a file copied from another model): pass detector= to use it anyway"
+        )
 
 
 def _is_file(value: str) -> bool:

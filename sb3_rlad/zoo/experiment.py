@@ -260,6 +260,7 @@ class AtomicCheckpointCallback(CheckpointCallback):
 
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq == 0:
+            assert isinstance(self.model, OfflineAlgorithm), "the command line trains offline algorithms only"
             save_model(self.model, Path(self._checkpoint_path(extension="zip")))
         return True
 

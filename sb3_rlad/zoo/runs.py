@@ -15,11 +15,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.offline import OfflineAlgorithm
-from sb3_rlad.rlad import detector_path
 from sb3_rlad.zoo.config import load_yaml, plain_data
 
 PARTIAL_SUFFIX = ".partial"
@@ -151,7 +148,7 @@ def remove_run_files(partial: Path, slug: str) -> None:
     :param slug: The dataset slug, which names the final model
     """
     patterns = [*RUN_FILES, f"{slug}.zip", f"{slug}.detector.pt", f"{slug}.online.pt"]
-    # atomic_path's temporaries, left by a killed process: ".<name>.<random>", nested when a save inside is atomic too
+    # atomic_path's temporaries, left by a killed process: ".<name>.<random>" (nested, in folders of earlier versions)
     for pattern in [*patterns, *(f".*{pattern}.*" for pattern in patterns)]:
         for path in partial.glob(pattern):
             if path.is_file():
@@ -212,17 +209,15 @@ def online_transitions_path(model_path: str | os.PathLike) -> Path:
     return path.with_name(f"{path.stem}.online.pt")
 
 
-def save_model(model: BaseAlgorithm, path: Path) -> None:
+def save_model(model: OfflineAlgorithm, path: Path) -> None:
     """
-    Save a model (and an RLAD model's detector, and the online transitions of a model being fine-tuned, beside
-    it) so that ``path`` only ever names a complete zip: the zip is renamed into place last.
+    Save a model, and the online transitions of a model being fine-tuned beside it, so that ``path`` only ever
+    names a complete zip: each file is written atomically and the zip last (an RLAD model's own ``save()`` writes
+    its detector before its zip).
 
     :param model: The model
     :param path: The ``.zip`` path
     """
-    with atomic_path(path) as partial:
-        model.save(partial)
-        if detector_path(partial).exists():
-            os.replace(detector_path(partial), detector_path(path))
-        if isinstance(model, OfflineAlgorithm) and model.finetune_start is not None:
-            model.save_replay_buffer(online_transitions_path(path))
+    if model.finetune_start is not None:
+        model.save_replay_buffer(online_transitions_path(path))
+    model.save(path)
