@@ -42,7 +42,7 @@ from sb3_rlad.zoo.aggregate import (
     summary_table,
 )
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.backends import Display, Job, Outcome, run_local, run_ray
+from sb3_rlad.zoo.backends import Display, Job, Outcome, run_local, run_ray, silence_stdout
 from sb3_rlad.zoo.config import ConfigError
 from sb3_rlad.zoo.experiment import run_hyperparams
 from sb3_rlad.zoo.runs import CONFIG_FILE, find_run, is_locked, list_runs, run_slug, same_arguments, same_config
@@ -254,7 +254,7 @@ def say(text: str) -> None:
     try:
         print(text, flush=True)
     except BrokenPipeError:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        silence_stdout()
 
 
 def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
@@ -279,7 +279,7 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     else:
         say(f"{total} runs: {len(finished)} already finished, {len(jobs)} to do on the {args.backend} backend")
     outcomes = []
-    if jobs:  # no display otherwise: rich exits on a closed pipe (``| head``), before the tables are written
+    if jobs:
         with Display(len(jobs), len(finished)) as display:
             outcomes = execute(args, jobs, display)
     done = finished + [(o.job.algo, o.job.dataset, o.job.seed, o.folder) for o in outcomes if o.folder is not None]

@@ -1,7 +1,6 @@
 """python -m sb3_rlad.benchmark: grid, skipping finished runs, retries, and the aggregated table, on both backends."""
 
 import argparse
-import os
 import subprocess
 import sys
 import threading
@@ -112,14 +111,17 @@ def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: 
     pd.testing.assert_frame_equal(partial, summary)
     assert len(list_runs(logs / "sac", SLUG)) == 2
 
-    # Aggregated into a pipe that is closed at once (``| head -1``): the tables are still written
+    # Into a reader that goes after the first line (``| head -1``): the run still to do is done, the tables written
     (output / "summary.csv").unlink()
-    read_end, write_end = os.pipe()
-    os.close(read_end)
-    argv = [sys.executable, "-m", "sb3_rlad.benchmark", *bench_args(confs, logs), "--aggregate-only"]
-    subprocess.run(argv, stdout=write_end, stderr=subprocess.DEVNULL, timeout=120, check=True)
-    os.close(write_end)
-    pd.testing.assert_frame_equal(pd.read_csv(output / "summary.csv"), summary, check_dtype=False)
+    argv = [sys.executable, "-m", "sb3_rlad.benchmark", *bench_args(confs, logs), "--algos", "sac", "--seeds", "0-2"]
+    with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL) as process:
+        assert process.stdout is not None
+        assert process.stdout.readline().startswith(b"3 runs: 2 already finished, 1 to do")
+        process.stdout.close()
+        assert process.wait(timeout=300) == 0
+    assert len(list_runs(logs / "sac", SLUG)) == 3
+    written = pd.read_csv(output / "summary.csv")
+    assert set(written["algo"]) == {"sac"} and set(written["n_seeds"]) == {3}
 
 
 def test_ray_benchmark_table_equals_a_hand_computation(

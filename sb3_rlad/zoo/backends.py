@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import cast
 
+from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 
 EVAL_LINE = re.compile(r"Eval num_timesteps=(\d+), .*normalized score (\S+)")
@@ -99,6 +100,19 @@ Event = Started | Evaluated | Outcome
 FinishedRun = Callable[[Job], Path | None]
 
 
+def silence_stdout() -> None:
+    """Send whatever is printed to standard output from now on to ``os.devnull`` (its reader has gone: ``| head``)."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+class _PipeSafeConsole(Console):
+    """A rich console that goes quiet when its reader has gone, where rich's own exits the process."""
+
+    def on_broken_pipe(self) -> None:
+        self.quiet = True
+        silence_stdout()
+
+
 class Display:
     """
     Rich progress: an overall bar over the runs, and a live line per running run (step and last score).
@@ -109,7 +123,12 @@ class Display:
 
     def __init__(self, n_jobs: int, n_skipped: int):
         self.progress = Progress(
-            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), transient=False
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            console=_PipeSafeConsole(),
+            transient=False,
         )
         self.overall = self.progress.add_task(f"runs ({n_skipped} already finished)", total=n_jobs)
         self.outcomes: dict[Job, Outcome] = {}
