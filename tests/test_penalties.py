@@ -89,13 +89,20 @@ def reference_actor_loss(model: RLADSAC, data: ReplayBufferSamples, actions: th.
     inputs = th.cat((data.observations, actions), dim=1)
     median, spread = detector.calibration_stats["median"], detector.calibration_stats["spread"]
     z = (detector._score(inputs) - median) / spread
+    if model.actor_penalty_floor is not None:
+        z = th.where(z > model.actor_penalty_floor, z, th.full_like(z, model.actor_penalty_floor))
     return objective + model.actor_penalty * z.mean()
 
 
-def test_actor_penalty_gradient_matches_autograd_reference(dataset: OfflineReplayBuffer, density: Any) -> None:
-    model = make(RLADSAC, dataset, detector=density, weight_fn="none", actor_penalty=2.5)
+@pytest.mark.parametrize("floor", [None, 0.0])
+def test_actor_penalty_gradient_matches_autograd_reference(
+    dataset: OfflineReplayBuffer, density: Any, floor: float | None
+) -> None:
+    model = make(RLADSAC, dataset, detector=density, weight_fn="none", actor_penalty=2.5, actor_penalty_floor=floor)
     data = batch(dataset)
     actions, log_prob = model.actor.action_log_prob(data.observations)
+    z = model.standardized_scores(density.score(data.observations, actions.detach()))
+    assert bool((z < 0).any()) and bool((z > 0).any())  # the floor of 0 is reached by some samples, not all
     assert model.log_ent_coef is not None
     ent_coef = th.exp(model.log_ent_coef.detach())
     loss = model._actor_loss(data, actions, log_prob.reshape(-1, 1), ent_coef, None)
@@ -135,9 +142,13 @@ def test_actor_penalty_keeps_the_policy_at_the_data(dataset: OfflineReplayBuffer
     """On the bandit (reward -(a - s @ BEST)^2, data at s @ BEHAVIOUR), a strong penalty holds the policy near the data."""
     free = make(RLADTD3, dataset, weight_fn="none")
     held = make(RLADTD3, dataset, detector=density, weight_fn="none", actor_penalty=5.0)
-    free.learn(600)
-    held.learn(600)
-    assert policy_error(held, BEHAVIOUR) < 0.5 * policy_error(free, BEHAVIOUR)
+    # With a floor of 0 the penalty only pulls back actions less typical than the median data action: the policy
+    # goes to the edge of the data's support, not to its mode
+    floored = make(RLADTD3, dataset, detector=density, weight_fn="none", actor_penalty=5.0, actor_penalty_floor=0.0)
+    for model in (free, held, floored):
+        model.learn(600)
+    assert policy_error(held, BEHAVIOUR) < 0.5 * policy_error(floored, BEHAVIOUR)
+    assert policy_error(floored, BEHAVIOUR) < 0.5 * policy_error(free, BEHAVIOUR)
 
 
 def test_compiled_update_with_penalties_is_the_eager_update(
@@ -162,6 +173,8 @@ def test_compiled_update_with_penalties_is_the_eager_update(
         ({"target_penalty": 1.0, "target_penalty_clip": None}, r"target_penalty_clip must be a finite number > 0, got None"),
         ({"target_penalty": 1.0, "target_penalty_clip": 0.0}, r"target_penalty_clip must be a finite number > 0, got 0.0"),
         ({"detector": "pyod", "actor_penalty": 1.0}, r"PyODDetector has no differentiable score"),
+        ({"actor_penalty": 1.0, "actor_penalty_floor": float("inf")}, r"actor_penalty_floor must be a finite number or None"),
+        ({"actor_penalty_floor": 0.0}, r"actor_penalty_floor=0.0 bounds the actor penalty, which is off: set actor_pen"),
     ],
 )
 def test_bad_penalty_settings_are_refused(kwargs: dict[str, Any], message: str, dataset: OfflineReplayBuffer) -> None:

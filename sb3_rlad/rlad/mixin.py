@@ -72,6 +72,8 @@ class RLADMixin(OfflineAlgorithm):
         ``"current"`` (w(s, a~) with a~ ~ pi(s)) or ``"none"``
     :param actor_penalty: lambda >= 0 of the actor penalty (0: none); needs a detector whose score is
         differentiable (``detector.differentiable``)
+    :param actor_penalty_floor: A lower bound of z in the actor penalty: actions more typical than it gain
+        nothing more (0: no reward below the training median); None: unbounded
     :param target_penalty: beta >= 0 of the target penalty (0: none)
     :param target_penalty_clip: Upper bound c > 0 of the standardized score in the target penalty
     :param kwargs: The host algorithm's arguments
@@ -90,14 +92,16 @@ class RLADMixin(OfflineAlgorithm):
         calibration: str = "auto",
         actor_weighting: ActorWeighting = "next",
         actor_penalty: float = 0.0,
+        actor_penalty_floor: float | None = None,
         target_penalty: float = 0.0,
         target_penalty_clip: float = 10.0,
         **kwargs: Any,
     ):
         if actor_weighting not in ("next", "current", "none"):
             raise ValueError(f"actor_weighting must be 'next', 'current' or 'none', got {actor_weighting!r}")
-        _check_penalties(actor_penalty, target_penalty, target_penalty_clip)
+        _check_penalties(actor_penalty, actor_penalty_floor, target_penalty, target_penalty_clip)
         self.actor_penalty = float(actor_penalty)
+        self.actor_penalty_floor = None if actor_penalty_floor is None else float(actor_penalty_floor)
         self.target_penalty = float(target_penalty)
         self.target_penalty_clip = float(target_penalty_clip)
         # Set by finetune(): the penalties' decay, and the detector's refits on the online transitions
@@ -302,10 +306,11 @@ class RLADMixin(OfflineAlgorithm):
             return loss
         assert self.detector is not None, "train() needs a fitted detector: call learn() or fit_detector() first"
         q_scale = q_values.detach().abs().mean().clamp_min(MIN_Q_SCALE)
-        penalty = self.standardized_scores(self.detector.differentiable_score(observations, actions_pi)).mean()
+        z = self.standardized_scores(self.detector.differentiable_score(observations, actions_pi))
+        penalty = (z if self.actor_penalty_floor is None else z.clamp_min(self.actor_penalty_floor)).mean()
         self._layer_statistics = {
             **self._layer_statistics,
-            "rlad/penalty_actor_z": penalty.detach(),
+            "rlad/penalty_actor_z": z.detach().mean(),
             "rlad/actor_q_scale": q_scale,
         }
         return loss / q_scale + self.actor_penalty * self.penalty_scale * penalty
@@ -495,10 +500,19 @@ def _is_file(value: str) -> bool:
     return value not in DETECTOR_REGISTRY and (value.endswith(".pt") or os.path.isfile(value))
 
 
-def _check_penalties(actor_penalty: float, target_penalty: float, target_penalty_clip: float) -> None:
-    """Refuse penalty strengths that are not finite numbers >= 0, and a clip that is not a finite number > 0."""
+def _check_penalties(
+    actor_penalty: float, actor_penalty_floor: float | None, target_penalty: float, target_penalty_clip: float
+) -> None:
+    """Refuse penalty strengths that are not finite numbers >= 0, a floor or a clip that is not a finite number."""
     for name, value in (("actor_penalty", actor_penalty), ("target_penalty", target_penalty)):
         if not (is_finite_number(value) and value >= 0):
             raise ValueError(f"{name} must be a finite number >= 0 (0 turns the penalty off), got {value!r}")
+    if actor_penalty_floor is not None and not is_finite_number(actor_penalty_floor):
+        raise ValueError(f"actor_penalty_floor must be a finite number or None (unbounded), got {actor_penalty_floor!r}")
+    if actor_penalty_floor is not None and actor_penalty == 0:
+        raise ValueError(
+            f"actor_penalty_floor={actor_penalty_floor!r} bounds the actor penalty, which is off: set actor_penalty > 0, "
+            "or leave the floor at None"
+        )
     if not (is_finite_number(target_penalty_clip) and target_penalty_clip > 0):
         raise ValueError(f"target_penalty_clip must be a finite number > 0, got {target_penalty_clip!r}")

@@ -18,8 +18,8 @@ class RLADBEAR(RLADMixin, BEAR):
     :param policy: The policy model to use (``MlpPolicy``: :class:`~sb3_rlad.bear.BEARPolicy`)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param kwargs: :class:`~sb3_rlad.BEAR`'s arguments and the RLAD ones (detector, detector_kwargs,
-        detector_fit_kwargs, weight_fn, w_max, calibration, actor_weighting, actor_penalty, target_penalty,
-        target_penalty_clip)
+        detector_fit_kwargs, weight_fn, w_max, calibration, actor_weighting, actor_penalty, actor_penalty_floor,
+        target_penalty, target_penalty_clip)
     """
 
     def learn(

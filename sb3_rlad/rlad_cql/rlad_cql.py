@@ -17,7 +17,8 @@ class RLADCQL(RLADMixin, CQL):
     :param policy: The policy model to use (MlpPolicy, ...)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param kwargs: :class:`CQL`'s arguments and the RLAD ones (detector, detector_kwargs, detector_fit_kwargs,
-        weight_fn, w_max, calibration, actor_weighting, actor_penalty, target_penalty, target_penalty_clip)
+        weight_fn, w_max, calibration, actor_weighting, actor_penalty, actor_penalty_floor, target_penalty,
+        target_penalty_clip)
     """
 
     def learn(

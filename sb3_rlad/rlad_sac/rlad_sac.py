@@ -32,6 +32,7 @@ class RLADSAC(RLADMixin, OfflineSAC):
     :param calibration: Score calibration: ``"auto"`` (the detector's), ``"ratio"``, ``"zscore"``, ``"none"``
     :param actor_weighting: Actor-loss weights: ``"next"`` (the critic's), ``"current"`` (w(s, a~)) or ``"none"``
     :param actor_penalty: lambda >= 0 of the actor penalty ``lambda mean_b z(s_b, a~_b)`` (0: none)
+    :param actor_penalty_floor: Lower bound of z in the actor penalty (None: unbounded)
     :param target_penalty: beta >= 0 of the target penalty ``beta clip(z(s', a'), 0, c)`` (0: none)
     :param target_penalty_clip: Upper bound c of the standardized score in the target penalty
     :param max_abs_q: Bound on ``|Q|`` beyond which training stops with a ``DivergenceError``

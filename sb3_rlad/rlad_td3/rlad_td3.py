@@ -33,6 +33,7 @@ class RLADTD3(RLADMixin, OfflineTD3):
     :param max_abs_q: Bound on ``|Q|`` beyond which training stops with a ``DivergenceError``
     :param divergence_check_interval: Gradient steps between two divergence checks
     :param actor_penalty: lambda >= 0 of the actor penalty (SPOT's form on this host; 0: none)
+    :param actor_penalty_floor: Lower bound of z in the actor penalty (None: unbounded)
     :param target_penalty: beta >= 0 of the target penalty ``beta clip(z(s', a'), 0, c)`` (0: none)
     :param target_penalty_clip: Upper bound c of the standardized score in the target penalty
     :param compile_update: Run the update as ``torch.compile``'d graphs (see :class:`~sb3_rlad.td3.OfflineTD3`)
