@@ -437,7 +437,7 @@ class RLADMixin(OfflineAlgorithm):
         """
         if not isinstance(path, str | os.PathLike):
             raise TypeError(f"{type(self).__name__}.save() needs a file path, got {type(path).__name__}")
-        self.check_divergence()
+        self.check_divergence()  # before the detector file: a diverged model writes nothing
         self.detector_file_sha256 = None
         if self.detector is not None:
             self.detector.save(detector_path(path))
