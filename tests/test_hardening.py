@@ -15,6 +15,7 @@ import h5py
 import numpy as np
 import pytest
 import test_zoo_cli
+import torch as th
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -29,6 +30,7 @@ from sb3_rlad.common.offline import DivergenceError
 from sb3_rlad.common.overrides import ConfigError
 from sb3_rlad.common.reference_scores import ReferenceScores
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.detectors import load_detector
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.sac import OfflineSAC
 from sb3_rlad.zoo import experiment
@@ -370,10 +372,17 @@ def test_a_corrupt_checkpoint_falls_back_to_the_one_before(
         "move them away to start over"
     )
 
+    # The first restored, the latest whole but beside another detector (a save killed between its two files)
     first.write_bytes(readable)
+    latest.write_bytes(readable)
+    other = load_detector(partial / "rl_model_100_steps.detector.pt")
+    with th.no_grad():
+        next(other.parameters()).add_(0.01)
+    other.save(partial / "rl_model_200_steps.detector.pt")
     folder = train.main(argv)
     [warning] = capsys.readouterr().err.splitlines()
-    assert warning.startswith(f"Warning: the checkpoint {latest} cannot be loaded, skipped: ")
+    assert warning.startswith(f"Warning: the checkpoint {latest} cannot be loaded, skipped: The detector file ")
+    assert "is not the one" in warning
     np.testing.assert_array_equal(np.load(folder / "evaluations.npz")["timesteps"], [100, 200, 300])
 
 
