@@ -50,8 +50,9 @@ class RLADMixin(OfflineAlgorithm):
     ``z = (u - median) / spread`` is the score standardized by the detector's training scores: 0 at the
     training median, about 1 per robust standard deviation above it. The target penalty is clipped below at 0 so
     that typical pairs are not rewarded (it only pushes values down where the data has no support), and above at
-    ``c`` so that one wildly anomalous a' cannot dominate a target; the actor penalty is not clipped, so its
-    gradient keeps pulling far-off actions back. With ``actor_penalty = target_penalty = 0`` (the default) the
+    ``c`` so that one wildly anomalous a' cannot dominate a target; the actor penalty is not clipped above, so its
+    gradient keeps pulling far-off actions back, and below only at ``actor_penalty_floor`` (unbounded, it also
+    draws the policy towards the density's mode). With ``actor_penalty = target_penalty = 0`` (the default) the
     update is the paper's, bit for bit.
 
     Put it first in the bases of an offline algorithm (``class RLADSAC(RLADMixin, OfflineSAC)``): the host's
