@@ -13,8 +13,8 @@ from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo import experiment
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.config import ZOO_CONFIGS, resolve_hyperparams
-from sb3_rlad.zoo.runs import list_runs
+from sb3_rlad.zoo.config import ZOO_CONFIGS, resolve_hyperparams, save_yaml
+from sb3_rlad.zoo.runs import find_run, list_runs
 
 SLUG = "sb3-rlad-pendulum-random-v0"
 TINY: dict[str, Any] = {
@@ -226,3 +226,20 @@ def test_only_rlad_algorithms_carry_the_mixin(algo: str) -> None:
     is_rlad = algo.startswith("rlad_") or algo in ("spot", "sac_rnd")
     assert issubclass(ALGOS[algo], RLADMixin) == is_rlad
     assert is_rlad == any(base.__name__.startswith("RLAD") for base in ALGOS[algo].__mro__)
+
+
+def test_a_run_from_before_an_argument_was_added_is_still_the_same_run(conf: Path, tmp_path: Path) -> None:
+    hyperparams = {**resolve_hyperparams("rlad_sac", PENDULUM_DATASET_ID, conf), "seed": 0}
+    folder = tmp_path / "rlad_sac" / f"{SLUG}_1"
+    folder.mkdir(parents=True)
+    # config.yml of a version without actor_penalty_floor, whose default (None) keeps the earlier update
+    older = {key: value for key, value in hyperparams.items() if key != "actor_penalty_floor"}
+    save_yaml(folder / "config.yml", older)
+    assert find_run(tmp_path / "rlad_sac", SLUG, hyperparams) == folder
+    # ... but not once it is given another value, nor when a value the file has differs
+    assert find_run(tmp_path / "rlad_sac", SLUG, {**hyperparams, "actor_penalty_floor": 0.0}) is None
+    assert find_run(tmp_path / "rlad_sac", SLUG, {**hyperparams, "tau": 0.01}) is None
+    # A key the file lacks that is not at its default is a different run
+    save_yaml(folder / "config.yml", {key: value for key, value in hyperparams.items() if key != "batch_size"})
+    assert hyperparams["batch_size"] != 256
+    assert find_run(tmp_path / "rlad_sac", SLUG, hyperparams) is None

@@ -7,6 +7,7 @@ is alive; an unlocked one belongs to an interrupted run and can be resumed from 
 """
 
 import fcntl
+import inspect
 import os
 import re
 from collections.abc import Iterator
@@ -17,7 +18,8 @@ from typing import Any
 import yaml
 
 from sb3_rlad.common.offline import OfflineAlgorithm
-from sb3_rlad.zoo.config import load_yaml, plain_data
+from sb3_rlad.zoo.algos import ALGOS
+from sb3_rlad.zoo.config import hyperparameter_defaults, load_yaml, plain_data
 
 PARTIAL_SUFFIX = ".partial"
 CONFIG_FILE = "config.yml"
@@ -156,9 +158,27 @@ def remove_run_files(partial: Path, slug: str) -> None:
 
 
 def same_config(folder: Path, hyperparams: dict[str, Any]) -> bool:
-    """:return: Whether the run in ``folder`` was started with exactly ``hyperparams``"""
+    """
+    :param folder: A run folder, ``<log-folder>/<algo>/<slug>_<n>``
+    :param hyperparams: Resolved hyperparameters, seed included
+    :return: Whether the run was started with ``hyperparams``. A hyperparameter its ``config.yml`` lacks matches
+        when ``hyperparams`` hold it at the algorithm's default: an argument added to the algorithm since the run
+        started, whose default keeps the earlier behaviour, does not make finished runs look different
+    """
     path = folder / CONFIG_FILE
-    return path.is_file() and load_yaml(path) == yaml.safe_load(yaml.safe_dump(plain_data(hyperparams)))
+    if not path.is_file():
+        return False
+    stored = load_yaml(path)
+    current = _as_written(hyperparams)
+    defaults = _as_written(hyperparameter_defaults(ALGOS[folder.parent.name])) if folder.parent.name in ALGOS else {}
+    added = {key for key in current.keys() - stored.keys() if key in defaults and defaults[key] == current[key]}
+    return stored == {key: value for key, value in current.items() if key not in added}
+
+
+def _as_written(hyperparams: dict[str, Any]) -> dict[str, Any]:
+    """:return: ``hyperparams`` as ``config.yml`` reads back, without the required arguments (no default)"""
+    given = {key: value for key, value in hyperparams.items() if value is not inspect.Parameter.empty}
+    return yaml.safe_load(yaml.safe_dump(plain_data(given)))
 
 
 def find_run(
