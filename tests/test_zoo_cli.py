@@ -232,12 +232,13 @@ def test_a_run_from_before_an_argument_was_added_is_still_the_same_run(conf: Pat
     hyperparams = {**resolve_hyperparams("rlad_sac", PENDULUM_DATASET_ID, conf), "seed": 0}
     folder = tmp_path / "rlad_sac" / f"{SLUG}_1"
     folder.mkdir(parents=True)
-    # config.yml of a version without actor_penalty_floor, whose default (None) keeps the earlier update
-    older = {key: value for key, value in hyperparams.items() if key != "actor_penalty_floor"}
+    # config.yml of a version without target_penalty_clip, whose default (10) keeps the earlier update
+    assert hyperparams["target_penalty_clip"] == 10.0
+    older = {key: value for key, value in hyperparams.items() if key != "target_penalty_clip"}
     save_yaml(folder / "config.yml", older)
     assert find_run(tmp_path / "rlad_sac", SLUG, hyperparams) == folder
     # ... but not once it is given another value, nor when a value the file has differs
-    assert find_run(tmp_path / "rlad_sac", SLUG, {**hyperparams, "actor_penalty_floor": 0.0}) is None
+    assert find_run(tmp_path / "rlad_sac", SLUG, {**hyperparams, "target_penalty_clip": 5.0}) is None
     assert find_run(tmp_path / "rlad_sac", SLUG, {**hyperparams, "tau": 0.01}) is None
     # A key the file lacks that is not at its default is a different run
     save_yaml(folder / "config.yml", {key: value for key, value in hyperparams.items() if key != "batch_size"})
