@@ -7,6 +7,7 @@ is alive; an unlocked one belongs to an interrupted run and can be resumed from 
 """
 
 import fcntl
+import functools
 import inspect
 import os
 import re
@@ -170,9 +171,15 @@ def same_config(folder: Path, hyperparams: dict[str, Any]) -> bool:
         return False
     stored = load_yaml(path)
     current = _as_written(hyperparams)
-    defaults = _as_written(hyperparameter_defaults(ALGOS[folder.parent.name])) if folder.parent.name in ALGOS else {}
+    defaults = _written_defaults(folder.parent.name)
     added = {key for key in current.keys() - stored.keys() if key in defaults and defaults[key] == current[key]}
     return stored == {key: value for key, value in current.items() if key not in added}
+
+
+@functools.cache
+def _written_defaults(algo: str) -> dict[str, Any]:
+    """:return: The defaults of the algorithm registered as ``algo`` as ``config.yml`` reads back (none if unknown)"""
+    return _as_written(hyperparameter_defaults(ALGOS[algo])) if algo in ALGOS else {}
 
 
 def _as_written(hyperparams: dict[str, Any]) -> dict[str, Any]:
