@@ -158,8 +158,9 @@ def finished_run(job: Job) -> Path | None:
     """
     hyperparams, algo_folder, slug, evaluation = _run_lookup(job.argv)
     while True:
-        folder = find_run(algo_folder, slug, hyperparams, arguments=evaluation)
+        # Partial folders first: a run that ends between the two looks is then found finished, not missed
         running = any(_running(partial, hyperparams, evaluation) for partial in list_runs(algo_folder, slug, True))
+        folder = find_run(algo_folder, slug, hyperparams, arguments=evaluation)
         if folder is not None or not running:
             return folder
         time.sleep(RUNNING_POLL_SECONDS)

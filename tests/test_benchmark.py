@@ -6,6 +6,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -221,6 +222,22 @@ def test_a_run_another_invocation_finished_or_is_running_is_not_run_again(
     assert outcome.folder == folder and outcome.attempts == 0 and done_at >= finished_at[0]
     assert list_runs(logs / "sac", SLUG) == [folder] and not log.exists()
 
+    # The run ends right after a look that found no finished folder: found finished all the same, not run again
+    (stale_job,) = stale_jobs
+    partial = folder.rename(folder.with_name(folder.name + PARTIAL_SUFFIX))
+    look_for_finished = benchmark.find_run
+
+    def run_ends_after_the_look(*args: Any, **kwargs: Any) -> Path | None:
+        found = look_for_finished(*args, **kwargs)
+        if partial.exists():
+            partial.rename(folder)
+        return found
+
+    monkeypatch.setattr(benchmark, "find_run", run_ends_after_the_look)
+    with run_lock(partial):
+        assert benchmark.finished_run(stale_job) == folder
+    monkeypatch.setattr(benchmark, "find_run", look_for_finished)
+
     class NoWait:
         @staticmethod
         def sleep(seconds: float) -> None:
@@ -228,7 +245,6 @@ def test_a_run_another_invocation_finished_or_is_running_is_not_run_again(
 
     # Running with other evaluation settings: another run, not waited for; just started (no run files yet): waited for
     monkeypatch.setattr(benchmark, "time", NoWait)
-    (stale_job,) = stale_jobs
     partial = folder.rename(folder.with_name(folder.name + PARTIAL_SUFFIX))
     arguments = yaml.safe_load((partial / "args.yml").read_text())
     (partial / "args.yml").write_text(yaml.safe_dump({**arguments, "eval_episodes": arguments["eval_episodes"] + 1}))
