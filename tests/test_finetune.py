@@ -182,7 +182,8 @@ def test_penalties_decay_linearly_over_the_given_environment_steps() -> None:
 
 
 @pytest.mark.parametrize("bad", [{"penalty_final_scale": 1.5}, {"penalty_final_scale": float("nan")},
-                                 {"penalty_final_scale": "0.2"}, {"detector_refit_interval": -1}])  # fmt: skip
+                                 {"penalty_final_scale": "0.2"}, {"detector_refit_interval": -1},
+                                 {"penalize_online": "no"}])  # fmt: skip
 def test_bad_fine_tuning_schedules_are_refused_before_anything_changes(bad: dict[str, Any]) -> None:
     model = _rlad()
     model.learn(10)
@@ -190,6 +191,51 @@ def test_bad_fine_tuning_schedules_are_refused_before_anything_changes(bad: dict
         model.finetune(20, penalty_decay_steps=40, **bad)
     assert (model.penalty_decay_steps, model.penalty_final_scale, model.detector_refit_interval) == (0, 0.0, 0)
     assert model.finetune_start is None
+
+
+def test_the_penalties_can_spare_the_online_rows_of_each_batch(tmp_path: Path) -> None:
+    model = _rlad()
+    model.learn(10)
+    model.finetune(4)
+    assert model.penalize_online and model._penalized_rows is None
+    model.finetune(4, penalize_online=False)
+    assert model._penalized_rows == 16  # the dataset's half of a batch of 32
+    assert isinstance(model.replay_buffer, MixedReplayBuffer) and model.detector is not None
+    th.manual_seed(0)
+    data = model.replay_buffer.sample(32)
+    actions = model.actor.action_log_prob(data.observations)[0].detach().requires_grad_(True)
+    # Actor penalty: its mean over the dataset's rows; the online rows' actions get no gradient from it
+    loss = model.actor_objective(th.zeros(32, 1), th.ones(32, 1), data.observations, actions, None)
+    z = model.standardized_scores(model.detector.score(data.observations, actions.detach()))
+    th.testing.assert_close(loss, model.actor_penalty * z[:16].mean())
+    (gradient,) = th.autograd.grad(loss, actions)
+    assert float(gradient[16:].abs().max()) == 0.0 and float(gradient[:16].abs().max()) > 0.0
+    # Target penalty: zero on the online rows, the clipped standardized score on the dataset's
+    _, penalty = model.bootstrap_terms(data.next_observations, data.actions)
+    assert penalty is not None
+    z_next = model.standardized_scores(model.detector.score(data.next_observations, data.actions))
+    th.testing.assert_close(penalty[:16, 0], model.target_penalty * z_next[:16].clamp(0.0, model.target_penalty_clip))
+    assert float(penalty[16:].abs().max()) == 0.0
+    # Saved with the model, and kept by the next call
+    model.save(tmp_path / "model.zip")
+    model.save_replay_buffer(tmp_path / "online.pt")
+    loaded = RLADSAC.load(tmp_path / "model.zip", env=Bandit(), dataset=model.dataset, device="cpu")
+    loaded.load_replay_buffer(tmp_path / "online.pt")
+    loaded.finetune(4)
+    assert not loaded.penalize_online and loaded._penalized_rows == 16
+
+
+def test_online_only_batches_that_spare_online_rows_have_no_penalty() -> None:
+    model = _rlad()
+    model.learn(10)
+    model.finetune(4, offline_fraction=0.0, penalize_online=False)
+    assert model._penalized_rows == 0
+    observations = th.zeros(32, 2)
+    actions = th.zeros(32, 1, requires_grad=True)
+    loss = model.actor_objective(-th.full((32, 1), 4.0), th.full((32, 1), 2.0), observations, actions, None)
+    assert float(loss) == -2.0  # the objective over its batch mean |Q|, nothing added
+    _, penalty = model.bootstrap_terms(observations, actions.detach())
+    assert penalty is not None and float(penalty.abs().max()) == 0.0
 
 
 def test_a_saved_fine_tuning_continues_exactly_where_it_stopped(tmp_path: Path) -> None:

@@ -103,12 +103,21 @@ class MixedReplayBuffer(ReplayBuffer):
         """
         if env is not None:
             raise ValueError("MixedReplayBuffer does not use VecNormalize: the dataset's transforms normalize")
-        n_online = 0 if self.online_size == 0 else batch_size - round(self.offline_fraction * batch_size)
-        offline = self.dataset.sample_rows(batch_size - n_online)
+        n_offline = self.offline_rows(batch_size)
+        offline = self.dataset.sample_rows(n_offline)
+        n_online = batch_size - n_offline
         if n_online == 0:
             return self.dataset.as_samples(offline)
         online = self._online[th.randint(self.online_size, (n_online,), device=self.device)]
         return self.dataset.as_samples(th.cat([offline, online]))
+
+    def offline_rows(self, batch_size: int) -> int:
+        """
+        :param batch_size: Number of transitions of a batch
+        :return: How many of them :meth:`sample` draws from the dataset (the batch's first rows): all of them
+            while no online transition is held
+        """
+        return batch_size if self.online_size == 0 else round(self.offline_fraction * batch_size)
 
     def observation_action_pairs(self) -> tuple[th.Tensor, th.Tensor]:
         """:return: The observations and actions of the dataset and of the online transitions held, in that order"""

@@ -105,9 +105,12 @@ class RLADMixin(OfflineAlgorithm):
         self.actor_penalty_floor = None if actor_penalty_floor is None else float(actor_penalty_floor)
         self.target_penalty = float(target_penalty)
         self.target_penalty_clip = float(target_penalty_clip)
-        # Set by finetune(): the penalties' decay, and the detector's refits on the online transitions
+        # Set by finetune(): the penalties' decay and reach, and the detector's refits on the online transitions
         self.penalty_decay_steps = 0
         self.penalty_final_scale = 0.0
+        self.penalize_online = True
+        # The penalties' rows of the coming batches: all (None) or the dataset's first n (penalize_online=False)
+        self._penalized_rows: int | None = None
         self.detector_refit_interval = 0
         self.detector_refits = 0
         self.weight_fn = weight_fn
@@ -218,6 +221,8 @@ class RLADMixin(OfflineAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self._ensure_detector()
+        spared = not self.penalize_online and isinstance(self.replay_buffer, MixedReplayBuffer)
+        self._penalized_rows = self.replay_buffer.offline_rows(batch_size) if spared else None  # type: ignore[union-attr]
         super().train(gradient_steps, batch_size)
 
     # Weights and penalties used by train()
@@ -254,6 +259,8 @@ class RLADMixin(OfflineAlgorithm):
         if self.target_penalty > 0:
             strength = self.target_penalty * self.penalty_scale
             penalty = strength * self.standardized_scores(scores).clamp(0.0, self.target_penalty_clip)
+            if self._penalized_rows is not None:
+                penalty = penalty * (th.arange(len(penalty), device=penalty.device) < self._penalized_rows)
             statistics["penalty_target"] = penalty.mean()
             penalty = penalty.unsqueeze(1)
         self._layer_statistics = {f"rlad/{name}": value for name, value in statistics.items()}
@@ -292,7 +299,8 @@ class RLADMixin(OfflineAlgorithm):
     ) -> th.Tensor:
         """
         The actor loss from the host's per-sample objective: ``mean_b[w_b objective_b]``, and with an actor penalty
-        ``mean_b[w_b objective_b] / mean_b |Q_b| + lambda mean_b z(s_b, a~_b)``.
+        ``mean_b[w_b objective_b] / mean_b |Q_b| + lambda mean_b z(s_b, a~_b)``, the penalty's mean over the batch's
+        dataset rows only when fine-tuning spares the online ones (``finetune(penalize_online=False)``).
 
         :param objective: The host's per-sample actor loss (e.g. SAC's ``alpha log pi(a~|s) - min_j Q_j(s, a~)``),
             shape (batch, 1)
@@ -307,7 +315,10 @@ class RLADMixin(OfflineAlgorithm):
             return loss
         assert self.detector is not None, "train() needs a fitted detector: call learn() or fit_detector() first"
         q_scale = q_values.detach().abs().mean().clamp_min(MIN_Q_SCALE)
-        z = self.standardized_scores(self.detector.differentiable_score(observations, actions_pi))
+        rows = self._penalized_rows
+        if rows == 0:
+            return loss / q_scale
+        z = self.standardized_scores(self.detector.differentiable_score(observations[:rows], actions_pi[:rows]))
         penalty = (z if self.actor_penalty_floor is None else z.clamp_min(self.actor_penalty_floor)).mean()
         self._layer_statistics = {
             **self._layer_statistics,
@@ -326,6 +337,7 @@ class RLADMixin(OfflineAlgorithm):
         *,
         penalty_decay_steps: int | None = None,
         penalty_final_scale: float | None = None,
+        penalize_online: bool | None = None,
         detector_refit_interval: int | None = None,
         **kwargs: Any,
     ) -> SelfRLADMixin:
@@ -334,7 +346,9 @@ class RLADMixin(OfflineAlgorithm):
         on the dataset and the weights and penalties keep their strength. Two schedules change that, counted in
         environment steps of fine-tuning and saved with the model (a resumed fine-tuning continues them):
         ``penalty_decay_steps`` scales both penalties linearly down to ``penalty_final_scale`` of their strength
-        (SPOT's schedule for its actor penalty, which its authors end at 0.2), and
+        (SPOT's schedule for its actor penalty, which its authors end at 0.2),
+        ``penalize_online=False`` keeps both penalties on the batch's dataset rows and takes them off its online
+        rows (the states the agent visits itself train on the host's plain losses), and
         ``detector_refit_interval`` refits the detector on the dataset and the online transitions so far
         (:meth:`refit_detector`), so that the actions the agent has tried count as supported (a refit that falls on
         the call's last step, which no update would use, is done at the first step of the next call).
@@ -346,6 +360,8 @@ class RLADMixin(OfflineAlgorithm):
             (0: they stay); default: the value of the previous call (0 at first)
         :param penalty_final_scale: Share of the penalties' strength at the end of the decay and after it, in
             [0, 1]; default: the value of the previous call (0 at first)
+        :param penalize_online: Whether the penalties apply to the online rows of each batch too (True) or to its
+            dataset rows only (False); default: the value of the previous call (True at first)
         :param detector_refit_interval: Environment steps between two refits of the detector (0: never); default:
             the value of the previous call (0 at first)
         :param kwargs: :meth:`OfflineAlgorithm.finetune`'s other arguments
@@ -355,10 +371,14 @@ class RLADMixin(OfflineAlgorithm):
         for name, value in schedules.items():
             if value is not None and not (isinstance(value, int) and value >= 0):
                 raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
+        if penalize_online is not None and not isinstance(penalize_online, bool):
+            raise ValueError(f"penalize_online must be True or False, got {penalize_online!r}")
         if penalty_final_scale is not None:
             if not (is_finite_number(penalty_final_scale) and 0 <= penalty_final_scale <= 1):
                 raise ValueError(f"penalty_final_scale must be a number in [0, 1], got {penalty_final_scale!r}")
             self.penalty_final_scale = float(penalty_final_scale)
+        if penalize_online is not None:
+            self.penalize_online = penalize_online
         for name, value in schedules.items():
             if value is not None:
                 setattr(self, name, value)
@@ -423,6 +443,7 @@ class RLADMixin(OfflineAlgorithm):
             "_score_median",
             "_score_scale",
             "penalty_scale",
+            "_penalized_rows",
         ]
         return excluded + (["weight_fn"] if callable(self.weight_fn) else [])
 
