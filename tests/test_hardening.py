@@ -246,7 +246,12 @@ def test_a_trained_agent_keeps_the_evaluation_settings_of_its_run(
             r"holds a tag that is not read \(plain YAML only\): could not determine a constructor for the tag "
             r"'tag:yaml.org,2002:python/object/apply:os.system' \(line 2, column 11\)",
         ),
-        ("default: {n_timesteps: 1\n", r"is not valid YAML: expected ',' or '}', but got '<stream end>' \(line 2, column 1\)"),
+        # libyaml's wording, or PyYAML's without it
+        (
+            "default: {n_timesteps: 1\n",
+            r"is not valid YAML: (did not find expected ',' or '}'|expected ',' or '}', but got '<stream end>') "
+            r"\(line 2, column 1\)",
+        ),
     ],
 )
 def test_an_unreadable_hyperparameter_file_is_named(
