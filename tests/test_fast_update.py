@@ -24,7 +24,7 @@ from sb3_rlad.sac import OfflineSAC
 from sb3_rlad.td3 import OfflineTD3
 from sb3_rlad.td3_bc import TD3BC
 
-from helpers import DETECTOR_FIT, SMALL_SVDD, Bandit, bandit_dataset, small_net
+from helpers import DETECTOR_FIT, SMALL_SVDD, Bandit, bandit_dataset, make, small_net
 
 
 @pytest.fixture(autouse=True)
@@ -202,6 +202,25 @@ def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineRep
         assert compiled.log_lagrange != 0.0  # the Lagrange steps ran
         th.testing.assert_close(compiled.log_lagrange, eager.log_lagrange)
         th.testing.assert_close(compiled.log_ent_coef, eager.log_ent_coef)
+
+
+def test_compiled_fine_tuning_that_spares_the_online_rows_is_the_eager_one() -> None:
+    """The number of penalized rows enters the compiled graph as a constant (all rows offline, the dataset's half
+    online): the same steps as the eager update in both phases."""
+    density = {"hidden_sizes": (8,), "n_components": 2}
+    settings = {"detector": "action_density", "detector_kwargs": density, "detector_fit_kwargs": {"epochs": 2},
+                "weight_fn": "none", "actor_penalty": 0.5, "target_penalty": 0.5, "batch_size": 32}  # fmt: skip
+    policies = []
+    for compiled in (False, True):
+        model = make(RLADSAC, bandit_dataset(noise=0.5, n=200), compile_update=compiled, **settings)
+        th.manual_seed(1)
+        model.learn(4)
+        model.finetune(4, penalize_online=False)
+        assert model._penalized_rows == 16
+        policies.append(model.policy.state_dict())
+    eager, compiled_policy = policies
+    for name, value in compiled_policy.items():
+        th.testing.assert_close(value, eager[name], msg=name)
 
 
 def test_many_compiled_settings_in_one_process(pendulum: OfflineReplayBuffer, monkeypatch: pytest.MonkeyPatch) -> None:
