@@ -208,7 +208,7 @@ def test_compiled_fine_tuning_that_spares_the_online_rows_is_the_eager_one() -> 
     """The number of penalized rows enters the compiled graph as a constant (all rows offline, the dataset's half
     online): the same steps as the eager update in both phases."""
     density = {"hidden_sizes": (8,), "n_components": 2}
-    settings = {"detector": "action_density", "detector_kwargs": density, "detector_fit_kwargs": {"epochs": 2},
+    settings: dict[str, Any] = {"detector": "action_density", "detector_kwargs": density, "detector_fit_kwargs": {"epochs": 2},
                 "weight_fn": "none", "actor_penalty": 0.5, "target_penalty": 0.5, "batch_size": 32}  # fmt: skip
     policies = []
     for compiled in (False, True):
