@@ -221,8 +221,9 @@ class RLADMixin(OfflineAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self._ensure_detector()
-        spared = not self.penalize_online and isinstance(self.replay_buffer, MixedReplayBuffer)
-        self._penalized_rows = self.replay_buffer.offline_rows(batch_size) if spared else None  # type: ignore[union-attr]
+        self._penalized_rows = None
+        if not self.penalize_online and isinstance(self.replay_buffer, MixedReplayBuffer):
+            self._penalized_rows = self.replay_buffer.offline_rows(batch_size)
         super().train(gradient_steps, batch_size)
 
     # Weights and penalties used by train()
@@ -343,9 +344,9 @@ class RLADMixin(OfflineAlgorithm):
     ) -> SelfRLADMixin:
         """
         :meth:`OfflineAlgorithm.finetune`, with the RLAD terms online. By default the detector stays the one fitted
-        on the dataset and the weights and penalties keep their strength. Two schedules change that, counted in
-        environment steps of fine-tuning and saved with the model (a resumed fine-tuning continues them):
-        ``penalty_decay_steps`` scales both penalties linearly down to ``penalty_final_scale`` of their strength
+        on the dataset and the weights and penalties keep their strength and reach. Three settings change that, saved
+        with the model (a resumed fine-tuning continues them; the two schedules count environment steps of
+        fine-tuning): ``penalty_decay_steps`` scales both penalties linearly down to ``penalty_final_scale`` of their strength
         (SPOT's schedule for its actor penalty, which its authors end at 0.2),
         ``penalize_online=False`` keeps both penalties on the batch's dataset rows and takes them off its online
         rows (the states the agent visits itself train on the host's plain losses), and
