@@ -29,9 +29,9 @@ from sb3_rlad.zoo.algos import ALGOS
 # The source tree's zoo_configs/, or where a wheel installs it (setup.cfg's data_files)
 _SOURCE_CONFIGS = Path(__file__).resolve().parents[2] / "zoo_configs"
 ZOO_CONFIGS = _SOURCE_CONFIGS if _SOURCE_CONFIGS.is_dir() else Path(sys.prefix) / "share" / "sb3-rlad" / "zoo_configs"
-# Keys of an entry that are not constructor arguments
 # libyaml's safe loader where PyYAML was built with it (several times faster on a grid's run folders), else PyYAML's
 SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+# Keys of an entry that are not constructor arguments
 RUN_KEYS = ("n_timesteps", "dataset", "dataset_kwargs", "finetune_steps", "finetune_kwargs")
 # Arguments of finetune() that a run's loop sets itself
 FINETUNE_CLI_KEYS = ("total_timesteps", "env", "callback", "log_interval", "tb_log_name", "progress_bar")
