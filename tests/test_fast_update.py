@@ -204,9 +204,10 @@ def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineRep
         th.testing.assert_close(compiled.log_ent_coef, eager.log_ent_coef)
 
 
-def test_compiled_fine_tuning_that_spares_the_online_rows_is_the_eager_one() -> None:
-    """The number of penalized rows enters the compiled graph as a constant (all rows offline, the dataset's half
-    online): the same steps as the eager update in both phases."""
+@pytest.mark.parametrize("online_scale", [0.0, 0.5])
+def test_compiled_fine_tuning_that_scales_down_the_online_rows_is_the_eager_one(online_scale: float) -> None:
+    """The rows' penalty shares enter the compiled graph as one tensor (the scored rows as a constant when the online
+    ones are spared): the same steps as the eager update, all rows offline and the dataset's half online."""
     density = {"hidden_sizes": (8,), "n_components": 2}
     settings: dict[str, Any] = {"detector": "action_density", "detector_kwargs": density, "detector_fit_kwargs": {"epochs": 2},
                 "weight_fn": "none", "actor_penalty": 0.5, "target_penalty": 0.5, "batch_size": 32}  # fmt: skip
@@ -215,8 +216,8 @@ def test_compiled_fine_tuning_that_spares_the_online_rows_is_the_eager_one() -> 
         model = make(RLADSAC, bandit_dataset(noise=0.5, n=200), compile_update=compiled, **settings)
         th.manual_seed(1)
         model.learn(4)
-        model.finetune(4, penalize_online=False)
-        assert model._penalized_rows == 16
+        model.finetune(4, online_penalty_scale=online_scale)
+        assert model._row_penalty_key == (32, 16, online_scale)
         policies.append(model.policy.state_dict())
     eager, compiled_policy = policies
     for name, value in compiled_policy.items():

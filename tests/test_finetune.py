@@ -183,7 +183,7 @@ def test_penalties_decay_linearly_over_the_given_environment_steps() -> None:
 
 @pytest.mark.parametrize("bad", [{"penalty_final_scale": 1.5}, {"penalty_final_scale": float("nan")},
                                  {"penalty_final_scale": "0.2"}, {"detector_refit_interval": -1},
-                                 {"penalize_online": "no"}])  # fmt: skip
+                                 {"online_penalty_scale": -0.5}, {"online_penalty_scale": True}])  # fmt: skip
 def test_bad_fine_tuning_schedules_are_refused_before_anything_changes(bad: dict[str, Any]) -> None:
     model = _rlad()
     model.learn(10)
@@ -193,42 +193,49 @@ def test_bad_fine_tuning_schedules_are_refused_before_anything_changes(bad: dict
     assert model.finetune_start is None
 
 
-def test_the_penalties_can_spare_the_online_rows_of_each_batch(tmp_path: Path) -> None:
+@pytest.mark.parametrize("online_scale", [0.0, 0.5])
+def test_the_penalties_can_be_scaled_down_on_the_online_rows_of_each_batch(tmp_path: Path, online_scale: float) -> None:
     model = _rlad()
     model.learn(10)
     model.finetune(4)
-    assert model.penalize_online and model._penalized_rows is None
-    model.finetune(4, penalize_online=False)
-    assert model._penalized_rows == 16  # the dataset's half of a batch of 32
+    assert model.online_penalty_scale == 1.0 and model._row_penalty_scales is None
+    model.finetune(4, online_penalty_scale=online_scale)
+    assert model._penalized_rows == (16 if online_scale == 0 else None)  # the dataset's half of a batch of 32
     assert isinstance(model.replay_buffer, MixedReplayBuffer) and model.detector is not None
     th.manual_seed(0)
     data = model.replay_buffer.sample(32)
     actions = model.actor.action_log_prob(data.observations)[0].detach().requires_grad_(True)
-    # Actor penalty: its mean over the dataset's rows; the online rows' actions get no gradient from it
+    # Actor penalty: its mean weighted by the rows' shares; the online rows' actions get that share of its gradient
     loss = model.actor_objective(th.zeros(32, 1), th.ones(32, 1), data.observations, actions, None)
     z = model.standardized_scores(model.detector.score(data.observations, actions.detach()))
-    th.testing.assert_close(loss, model.actor_penalty * z[:16].mean())
+    expected = (z[:16].sum() + online_scale * z[16:].sum()) / (16 + online_scale * 16)
+    th.testing.assert_close(loss, model.actor_penalty * expected)
     (gradient,) = th.autograd.grad(loss, actions)
-    assert float(gradient[16:].abs().max()) == 0.0 and float(gradient[:16].abs().max()) > 0.0
-    # Target penalty: zero on the online rows, the clipped standardized score on the dataset's
+    (full_gradient,) = th.autograd.grad(model.actor_penalty * model.detector.differentiable_score(
+        data.observations, actions).mul(model._score_scale).sum(), actions)  # fmt: skip
+    shares = th.cat([th.ones(16), th.full((16,), online_scale)]).unsqueeze(1)
+    th.testing.assert_close(gradient, full_gradient * shares / shares.sum())
+    assert float(gradient[:16].abs().max()) > 0.0
+    # Target penalty: the clipped standardized score times the row's share
     _, penalty = model.bootstrap_terms(data.next_observations, data.actions)
     assert penalty is not None
     z_next = model.standardized_scores(model.detector.score(data.next_observations, data.actions))
-    th.testing.assert_close(penalty[:16, 0], model.target_penalty * z_next[:16].clamp(0.0, model.target_penalty_clip))
-    assert float(penalty[16:].abs().max()) == 0.0
+    clipped = z_next.clamp(0.0, model.target_penalty_clip).unsqueeze(1)
+    th.testing.assert_close(penalty, model.target_penalty * clipped * shares)
     # Saved with the model, and kept by the next call
     model.save(tmp_path / "model.zip")
     model.save_replay_buffer(tmp_path / "online.pt")
     loaded = RLADSAC.load(tmp_path / "model.zip", env=Bandit(), dataset=model.dataset, device="cpu")
     loaded.load_replay_buffer(tmp_path / "online.pt")
     loaded.finetune(4)
-    assert not loaded.penalize_online and loaded._penalized_rows == 16
+    assert loaded.online_penalty_scale == online_scale and loaded._row_penalty_scales is not None
+    th.testing.assert_close(loaded._row_penalty_scales, model._row_penalty_scales)
 
 
 def test_online_only_batches_that_spare_online_rows_have_no_penalty() -> None:
     model = _rlad()
     model.learn(10)
-    model.finetune(4, offline_fraction=0.0, penalize_online=False)
+    model.finetune(4, offline_fraction=0.0, online_penalty_scale=0.0)
     assert model._penalized_rows == 0
     observations = th.zeros(32, 2)
     actions = th.zeros(32, 1, requires_grad=True)

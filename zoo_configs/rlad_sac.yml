@@ -15,7 +15,7 @@
 default: &rlad-sac-defaults
   # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
   # environment step from the first step; the penalties keep their strength, on every row of a batch
-  # (penalty_decay_steps=N decays them, penalize_online=False takes them off the agent's own transitions: docs'
+  # (penalty_decay_steps=N decays them, online_penalty_scale=0 takes them off the agent's own transitions: docs'
   # fine-tuning page has both measured)
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1, penalty_decay_steps=0)"
   n_timesteps: !!float 1e6

@@ -108,9 +108,12 @@ class RLADMixin(OfflineAlgorithm):
         # Set by finetune(): the penalties' decay and reach, and the detector's refits on the online transitions
         self.penalty_decay_steps = 0
         self.penalty_final_scale = 0.0
-        self.penalize_online = True
-        # The penalties' rows of the coming batches: all (None) or the dataset's first n (penalize_online=False)
+        self.online_penalty_scale = 1.0
+        # The coming batches' rows that the actor penalty scores (None: all; the dataset's first n when the online
+        # rows are spared) and each row's share of the penalties (None: all the same)
         self._penalized_rows: int | None = None
+        self._row_penalty_scales: th.Tensor | None = None
+        self._row_penalty_key: tuple[int, int, float] | None = None
         self.detector_refit_interval = 0
         self.detector_refits = 0
         self.weight_fn = weight_fn
@@ -221,9 +224,14 @@ class RLADMixin(OfflineAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self._ensure_detector()
-        self._penalized_rows = None
-        if not self.penalize_online and isinstance(self.replay_buffer, MixedReplayBuffer):
-            self._penalized_rows = self.replay_buffer.offline_rows(batch_size)
+        rows = None
+        if self.online_penalty_scale < 1 and isinstance(self.replay_buffer, MixedReplayBuffer):
+            rows = (batch_size, self.replay_buffer.offline_rows(batch_size), self.online_penalty_scale)
+        self._penalized_rows = rows[1] if rows is not None and rows[2] == 0 else None
+        # A new tensor only when the rows change, so that a compiled update keeps its graph
+        if rows != self._row_penalty_key:
+            self._row_penalty_key = rows
+            self._row_penalty_scales = None if rows is None else _row_penalty_scales(*rows, device=self.device)
         super().train(gradient_steps, batch_size)
 
     # Weights and penalties used by train()
@@ -260,8 +268,8 @@ class RLADMixin(OfflineAlgorithm):
         if self.target_penalty > 0:
             strength = self.target_penalty * self.penalty_scale
             penalty = strength * self.standardized_scores(scores).clamp(0.0, self.target_penalty_clip)
-            if self._penalized_rows is not None:
-                penalty = penalty * (th.arange(len(penalty), device=penalty.device) < self._penalized_rows)
+            if self._row_penalty_scales is not None:
+                penalty = penalty * self._row_penalty_scales
             statistics["penalty_target"] = penalty.mean()
             penalty = penalty.unsqueeze(1)
         self._layer_statistics = {f"rlad/{name}": value for name, value in statistics.items()}
@@ -300,8 +308,10 @@ class RLADMixin(OfflineAlgorithm):
     ) -> th.Tensor:
         """
         The actor loss from the host's per-sample objective: ``mean_b[w_b objective_b]``, and with an actor penalty
-        ``mean_b[w_b objective_b] / mean_b |Q_b| + lambda mean_b z(s_b, a~_b)``, the penalty's mean over the batch's
-        dataset rows only when fine-tuning spares the online ones (``finetune(penalize_online=False)``).
+        ``mean_b[w_b objective_b] / mean_b |Q_b| + lambda mean_b z(s_b, a~_b)``; when fine-tuning scales the penalties
+        down on the batch's online rows (``finetune(online_penalty_scale=c)``), the penalty's mean is weighted by each
+        row's share (1 on the dataset's rows, c on the online ones), so that lambda keeps its meaning per fully
+        penalized row.
 
         :param objective: The host's per-sample actor loss (e.g. SAC's ``alpha log pi(a~|s) - min_j Q_j(s, a~)``),
             shape (batch, 1)
@@ -320,7 +330,9 @@ class RLADMixin(OfflineAlgorithm):
         if rows == 0:
             return loss / q_scale
         z = self.standardized_scores(self.detector.differentiable_score(observations[:rows], actions_pi[:rows]))
-        penalty = (z if self.actor_penalty_floor is None else z.clamp_min(self.actor_penalty_floor)).mean()
+        terms = z if self.actor_penalty_floor is None else z.clamp_min(self.actor_penalty_floor)
+        scales = None if rows is not None else self._row_penalty_scales
+        penalty = terms.mean() if scales is None else (scales * terms).sum() / scales.sum()
         self._layer_statistics = {
             **self._layer_statistics,
             "rlad/penalty_actor_z": z.detach().mean(),
@@ -338,7 +350,7 @@ class RLADMixin(OfflineAlgorithm):
         *,
         penalty_decay_steps: int | None = None,
         penalty_final_scale: float | None = None,
-        penalize_online: bool | None = None,
+        online_penalty_scale: float | None = None,
         detector_refit_interval: int | None = None,
         **kwargs: Any,
     ) -> SelfRLADMixin:
@@ -348,8 +360,8 @@ class RLADMixin(OfflineAlgorithm):
         with the model (a resumed fine-tuning continues them; the two schedules count environment steps of
         fine-tuning): ``penalty_decay_steps`` scales both penalties linearly down to ``penalty_final_scale`` of their strength
         (SPOT's schedule for its actor penalty, which its authors end at 0.2),
-        ``penalize_online=False`` keeps both penalties on the batch's dataset rows and takes them off its online
-        rows (the states the agent visits itself train on the host's plain losses), and
+        ``online_penalty_scale`` sets both penalties' share on the batch's online rows (0: the states the agent visits
+        itself train on the host's plain losses while the dataset's rows keep the full penalties), and
         ``detector_refit_interval`` refits the detector on the dataset and the online transitions so far
         (:meth:`refit_detector`), so that the actions the agent has tried count as supported (a refit that falls on
         the call's last step, which no update would use, is done at the first step of the next call).
@@ -361,8 +373,8 @@ class RLADMixin(OfflineAlgorithm):
             (0: they stay); default: the value of the previous call (0 at first)
         :param penalty_final_scale: Share of the penalties' strength at the end of the decay and after it, in
             [0, 1]; default: the value of the previous call (0 at first)
-        :param penalize_online: Whether the penalties apply to the online rows of each batch too (True) or to its
-            dataset rows only (False); default: the value of the previous call (True at first)
+        :param online_penalty_scale: Share of the penalties' strength on the online rows of each batch, in [0, 1]
+            (1: the same as on the dataset's rows, 0: none); default: the value of the previous call (1 at first)
         :param detector_refit_interval: Environment steps between two refits of the detector (0: never); default:
             the value of the previous call (0 at first)
         :param kwargs: :meth:`OfflineAlgorithm.finetune`'s other arguments
@@ -372,17 +384,16 @@ class RLADMixin(OfflineAlgorithm):
         for name, value in schedules.items():
             if value is not None and not (isinstance(value, int) and value >= 0):
                 raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
-        if penalize_online is not None and not isinstance(penalize_online, bool):
-            raise ValueError(f"penalize_online must be True or False, got {penalize_online!r}")
-        if penalty_final_scale is not None:
-            if not (is_finite_number(penalty_final_scale) and 0 <= penalty_final_scale <= 1):
-                raise ValueError(f"penalty_final_scale must be a number in [0, 1], got {penalty_final_scale!r}")
-            self.penalty_final_scale = float(penalty_final_scale)
-        if penalize_online is not None:
-            self.penalize_online = penalize_online
-        for name, value in schedules.items():
-            if value is not None:
-                setattr(self, name, value)
+        shares = {"penalty_final_scale": penalty_final_scale, "online_penalty_scale": online_penalty_scale}
+        for name, share in shares.items():
+            if share is not None and not (is_finite_number(share) and 0 <= share <= 1):
+                raise ValueError(f"{name} must be a number in [0, 1], got {share!r}")
+        for name, steps in schedules.items():
+            if steps is not None:
+                setattr(self, name, steps)
+        for name, share in shares.items():
+            if share is not None:
+                setattr(self, name, float(share))
         self._update_penalty_scale()
         return super().finetune(total_timesteps, env, callback, **kwargs)
 
@@ -445,6 +456,8 @@ class RLADMixin(OfflineAlgorithm):
             "_score_scale",
             "penalty_scale",
             "_penalized_rows",
+            "_row_penalty_scales",
+            "_row_penalty_key",
         ]
         return excluded + (["weight_fn"] if callable(self.weight_fn) else [])
 
@@ -516,6 +529,14 @@ def _check_detector_file(detector: Path, model_path: Any, sha256: str | None) ->
             f"The detector file {detector} is not the one {model_path} was saved with (a save interrupted between the "
             "two files, or a file copied from another model): pass detector= to use it anyway"
         )
+
+
+def _row_penalty_scales(batch_size: int, offline_rows: int, online_scale: float, device: th.device) -> th.Tensor:
+    """:return: The penalties' share on each row of a batch, shape (batch_size,): 1 on its first ``offline_rows`` (the
+    dataset's), ``online_scale`` on the others"""
+    scales = th.full((batch_size,), online_scale, device=device)
+    scales[:offline_rows] = 1.0
+    return scales
 
 
 def _is_file(value: str) -> bool:
