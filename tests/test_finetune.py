@@ -123,6 +123,28 @@ def test_finetune_refuses_step_counts_it_cannot_take_exactly() -> None:
         model.finetune(0)
 
 
+@pytest.mark.parametrize(
+    ("algo", "arguments", "error", "message"),
+    [
+        (OfflineSAC, {"train_freq": 4}, ValueError, r"multiple of train_freq \* n_envs \(4 \* 2\)"),
+        (OfflineSAC, {"gradient_steps": True}, ValueError, "gradient_steps must be a whole number >= 0, got True"),
+        (OfflineSAC, {"buffer_size": 1}, ValueError, r"buffer_size must be a whole number >= n_envs \(2\)"),
+        (OfflineSAC, {"penalty_decay_steps": 10}, TypeError, "penalty_decay_steps"),
+        (RLADSAC, {"penalty_decay_steps": -1}, ValueError, "penalty_decay_steps must be a whole number >= 0"),
+        (RLADSAC, {"online_penalty_scale": 0.5, "offline_fraction": -0.1}, ValueError, "offline_fraction"),
+        (BC, {}, NotImplementedError, "BC cannot be fine-tuned online"),
+    ],
+)
+def test_fine_tuning_arguments_are_checked_without_a_model(
+    algo: type[OfflineSAC], arguments: dict[str, Any], error: type[Exception], message: str
+) -> None:
+    """The class checks what finetune() refuses, so that a run's settings are refused before its offline phase."""
+    with pytest.raises(error, match=message):
+        algo.check_finetune_arguments(10, 2, **arguments)
+    if algo is not BC:
+        algo.check_finetune_arguments(10, 2, train_freq=5)  # the same call with good values passes
+
+
 def test_behaviour_cloning_says_it_cannot_be_fine_tuned() -> None:
     model = make(BC, bandit_dataset(noise=0.5, n=100))
     with pytest.raises(NotImplementedError, match="BC cannot be fine-tuned online: behaviour cloning has no reward"):
@@ -414,13 +436,26 @@ def test_a_trained_agent_is_fine_tuned_only(tmp_path: Path, pendulum: None, caps
     [
         (["--algo", "bc", "--finetune-steps", "10"], "bc cannot be fine-tuned online"),
         (["--finetune-steps", "-3"], "--finetune-steps must be a number of environment steps >= 0"),
+        # values finetune() refuses, before the offline phase rather than after it
+        (
+            ["--finetune-steps", "10", "-params", "finetune_kwargs:dict(offline_fraction=1.5)"],
+            "finetune_kwargs of sac: offline_fraction must be a number in [0, 1], got 1.5",
+        ),
+        (
+            ["--finetune-steps", "10", "-params", "finetune_kwargs:dict(train_freq=4)"],
+            "total_timesteps (10) must be a multiple of train_freq * n_envs (4 * 1)",
+        ),
+        (
+            ["--algo", "rlad_sac", "--finetune-steps", "10", "-params", "finetune_kwargs:dict(online_penalty_scale=2)"],
+            "finetune_kwargs of rlad_sac: online_penalty_scale must be a number in [0, 1], got 2",
+        ),
     ],
 )
 def test_the_cli_refuses_fine_tuning_it_cannot_do(
     tmp_path: Path, capsys: pytest.CaptureFixture, extra: list[str], message: str
 ) -> None:
     argv = _cli(tmp_path, *extra)
-    if "bc" in extra:
+    if "bc" in extra or "rlad_sac" in extra:
         argv = _without_conf(argv)
     with pytest.raises(SystemExit) as exit_info:
         train.main(argv)

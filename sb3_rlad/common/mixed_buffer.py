@@ -44,10 +44,7 @@ class MixedReplayBuffer(ReplayBuffer):
     """
 
     def __init__(self, dataset: OfflineReplayBuffer, buffer_size: int, offline_fraction: float = 0.5, n_envs: int = 1):
-        if not (isinstance(buffer_size, int) and buffer_size >= n_envs):
-            raise ValueError(f"buffer_size must be a whole number >= n_envs ({n_envs}), got {buffer_size!r}")
-        if not (is_finite_number(offline_fraction) and 0 <= offline_fraction <= 1):
-            raise ValueError(f"offline_fraction must be a number in [0, 1], got {offline_fraction!r}")
+        self.check_arguments(buffer_size, offline_fraction, n_envs)
         super(ReplayBuffer, self).__init__(
             buffer_size, dataset.observation_space, dataset.action_space, dataset.device, n_envs=n_envs
         )
@@ -56,6 +53,14 @@ class MixedReplayBuffer(ReplayBuffer):
         self.handle_timeout_termination = True
         self.optimize_memory_usage = False
         self._online = th.zeros((buffer_size, dataset.row_width), dtype=th.float32, device=self.device)
+
+    @staticmethod
+    def check_arguments(buffer_size: int, offline_fraction: float, n_envs: int) -> None:
+        """:raise ValueError: When the constructor's arguments make no buffer"""
+        if not (isinstance(buffer_size, int) and buffer_size >= n_envs):
+            raise ValueError(f"buffer_size must be a whole number >= n_envs ({n_envs}), got {buffer_size!r}")
+        if not (is_finite_number(offline_fraction) and 0 <= offline_fraction <= 1):
+            raise ValueError(f"offline_fraction must be a number in [0, 1], got {offline_fraction!r}")
 
     @property
     def online_size(self) -> int:

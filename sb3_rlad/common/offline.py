@@ -1,5 +1,6 @@
 """Training SB3 off-policy algorithms from an offline dataset, without environment interaction."""
 
+import inspect
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -555,11 +556,17 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         :param progress_bar: Display a progress bar using tqdm and rich
         :return: The fine-tuned model
         """
-        if self.finetune_blocker is not None:
-            raise NotImplementedError(f"{type(self).__name__} cannot be fine-tuned online: {self.finetune_blocker}")
+        self.check_finetune_arguments(
+            total_timesteps,
+            self._collecting_envs(env),
+            offline_fraction=offline_fraction,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+        )
         if env is not None:
             self._set_collection_env(_dataset_env(self.dataset, env) if isinstance(env, str) else env)
-        self._check_finetune_steps(total_timesteps, train_freq, gradient_steps, learning_starts)
         if not isinstance(self.replay_buffer, MixedReplayBuffer):
             self.replay_buffer = MixedReplayBuffer(self.dataset, buffer_size, offline_fraction, self.n_envs)
         if self.finetune_start is None:
@@ -586,20 +593,40 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self._vec_normalize_env = unwrap_vec_normalize(vec_env)
         self.n_envs, self.env, self._last_obs = vec_env.num_envs, vec_env, None
 
-    def _check_finetune_steps(self, total_timesteps: int, train_freq: int, gradient_steps: int, learning_starts: int) -> None:
-        for name, value, minimum in (
-            ("total_timesteps", total_timesteps, 1),
-            ("train_freq", train_freq, 1),
-            ("gradient_steps", gradient_steps, 0),
-            ("learning_starts", learning_starts, 0),
-        ):
-            if not (isinstance(value, int) and value >= minimum):
-                raise ValueError(f"finetune(): {name} must be a whole number >= {minimum}, got {value!r}")
-        if total_timesteps % (train_freq * self.n_envs):
+    def _collecting_envs(self, env: GymEnv | str | None) -> int:
+        """:return: How many envs :meth:`finetune` collects in with ``env`` (a dataset id or a gym env: one)"""
+        if env is None:
+            return self.n_envs
+        return env.num_envs if isinstance(env, VecEnv) else 1
+
+    @classmethod
+    def check_finetune_arguments(cls, total_timesteps: int, n_envs: int = 1, **kwargs: Any) -> None:
+        """
+        Refuse what :meth:`finetune` would refuse, without a model: a run's fine-tuning settings are checked before
+        its offline phase.
+
+        :param total_timesteps: Environment steps of fine-tuning
+        :param n_envs: Number of envs that will collect
+        :param kwargs: Keyword arguments of :meth:`finetune`; the others take its defaults
+        :raise NotImplementedError: When the algorithm cannot be fine-tuned
+        :raise TypeError: When an argument is not one of :meth:`finetune`'s
+        :raise ValueError: When a value is out of its range
+        """
+        if cls.finetune_blocker is not None:
+            raise NotImplementedError(f"{cls.__name__} cannot be fine-tuned online: {cls.finetune_blocker}")
+        signature = inspect.signature(OfflineAlgorithm.finetune)
+        settings = signature.bind(None, total_timesteps, **kwargs)
+        settings.apply_defaults()
+        given = settings.arguments
+        for name, minimum in (("total_timesteps", 1), ("train_freq", 1), ("gradient_steps", 0), ("learning_starts", 0)):
+            if not (isinstance(given[name], int) and not isinstance(given[name], bool) and given[name] >= minimum):
+                raise ValueError(f"finetune(): {name} must be a whole number >= {minimum}, got {given[name]!r}")
+        if total_timesteps % (given["train_freq"] * n_envs):
             raise ValueError(
                 f"finetune(): total_timesteps ({total_timesteps}) must be a multiple of train_freq * n_envs "
-                f"({train_freq} * {self.n_envs}), so that exactly that many environment steps are taken"
+                f"({given['train_freq']} * {n_envs}), so that exactly that many environment steps are taken"
             )
+        MixedReplayBuffer.check_arguments(given["buffer_size"], given["offline_fraction"], n_envs)
 
     @property
     def online_timesteps(self) -> int:

@@ -381,13 +381,16 @@ class RLADMixin(OfflineAlgorithm):
         :return: The fine-tuned model
         """
         schedules = {"penalty_decay_steps": penalty_decay_steps, "detector_refit_interval": detector_refit_interval}
-        for name, value in schedules.items():
-            if value is not None and not (isinstance(value, int) and value >= 0):
-                raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
         shares = {"penalty_final_scale": penalty_final_scale, "online_penalty_scale": online_penalty_scale}
-        for name, share in shares.items():
-            if share is not None and not (is_finite_number(share) and 0 <= share <= 1):
-                raise ValueError(f"{name} must be a number in [0, 1], got {share!r}")
+        self.check_finetune_arguments(
+            total_timesteps,
+            self._collecting_envs(env),
+            penalty_decay_steps=penalty_decay_steps,
+            penalty_final_scale=penalty_final_scale,
+            online_penalty_scale=online_penalty_scale,
+            detector_refit_interval=detector_refit_interval,
+            **kwargs,
+        )
         for name, steps in schedules.items():
             if steps is not None:
                 setattr(self, name, steps)
@@ -396,6 +399,29 @@ class RLADMixin(OfflineAlgorithm):
                 setattr(self, name, float(share))
         self._update_penalty_scale()
         return super().finetune(total_timesteps, env, callback, **kwargs)
+
+    @classmethod
+    def check_finetune_arguments(
+        cls,
+        total_timesteps: int,
+        n_envs: int = 1,
+        *,
+        penalty_decay_steps: int | None = None,
+        penalty_final_scale: float | None = None,
+        online_penalty_scale: float | None = None,
+        detector_refit_interval: int | None = None,
+        **kwargs: Any,
+    ) -> None:
+        """:meth:`OfflineAlgorithm.check_finetune_arguments`, and the RLAD terms' settings of :meth:`finetune`"""
+        schedules = {"penalty_decay_steps": penalty_decay_steps, "detector_refit_interval": detector_refit_interval}
+        for name, steps in schedules.items():
+            if steps is not None and not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 0):
+                raise ValueError(f"{name} must be a whole number >= 0, got {steps!r}")
+        shares = {"penalty_final_scale": penalty_final_scale, "online_penalty_scale": online_penalty_scale}
+        for name, share in shares.items():
+            if share is not None and not (is_finite_number(share) and 0 <= share <= 1):
+                raise ValueError(f"{name} must be a number in [0, 1], got {share!r}")
+        super().check_finetune_arguments(total_timesteps, n_envs, **kwargs)
 
     def _on_step(self) -> None:
         super()._on_step()

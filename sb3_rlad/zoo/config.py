@@ -181,6 +181,10 @@ def _resolve_finetuning(algo: str, entry: dict[str, Any]) -> None:
     unknown = sorted(set(kwargs) - set(accepted))
     if unknown:
         raise ConfigError(f"Unknown finetune_kwargs {unknown} for {algo}; allowed: {accepted}")
+    try:  # a value finetune() would refuse must not wait for the end of the offline phase
+        algo_class.check_finetune_arguments(steps, **kwargs)
+    except ValueError as error:
+        raise ConfigError(f"finetune_kwargs of {algo}: {error}") from error
 
 
 def _finetune_arguments(algo_class: type) -> list[str]:
