@@ -269,6 +269,39 @@ def test_unfitted_detector_refuses_to_score() -> None:
         DeepSVDD().score(*gaussian_pairs(4, seed=9))
 
 
+@pytest.mark.parametrize(
+    ("name", "kwargs", "message"),
+    [
+        ("deep_svdd", {"rep_dim": 0}, "rep_dim must be a whole number >= 1, got 0"),
+        ("deep_svdd", {"hidden_sizes": (64, 0)}, r"hidden_sizes must hold whole numbers >= 1 \(layer widths\), got \(64, 0\)"),
+        ("dagmm", {"latent_dim": 1.5}, "latent_dim must be a whole number >= 1, got 1.5"),
+        ("dagmm", {"estimation_hidden_sizes": (-4,)}, "estimation_hidden_sizes must hold whole numbers >= 1"),
+        ("action_density", {"n_components": 0}, "n_components must be a whole number >= 1, got 0"),
+        ("vae", {"latent_dim": 0}, "latent_dim must be a whole number >= 1, got 0"),
+        ("rnd", {"embedding_dim": True}, "embedding_dim must be a whole number >= 1, got True"),
+    ],
+)
+def test_a_detector_without_a_layer_to_learn_with_is_refused(name: str, kwargs: dict[str, Any], message: str) -> None:
+    """A zero-width layer used to make a network that fits and scores a constant, without a word."""
+    with pytest.raises(ValueError, match=rf"detector '{name}': {message}"):
+        make_detector(name, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"epochs": 0}, "epochs must be a whole number >= 1, got 0"),
+        ({"batch_size": 0}, "batch_size must be a whole number >= 1, got 0"),  # it used to mean the default
+        ({"lr": -1e-3}, "lr must be a number > 0"),
+    ],
+)
+def test_fit_refuses_settings_that_cannot_train_before_it_reads_the_data(kwargs: dict[str, Any], message: str) -> None:
+    detector = ActionDensity()
+    with pytest.raises(ValueError, match=message):
+        detector.fit(None, **kwargs)  # type: ignore[arg-type]  # the data is never read
+    assert not detector.calibration_stats
+
+
 def test_fit_refuses_non_finite_data() -> None:
     observations, actions = gaussian_pairs(16, seed=10)
     observations[3, 1] = np.nan

@@ -111,6 +111,15 @@ def test_an_entropy_coefficient_that_cannot_work_is_refused(ent_coef: Any, messa
         ({"tau": -0.1}, r"tau must be a number in \[0, 1\], got -0.1"),
         ({"detector": "deep_svd"}, r"Unknown detector 'deep_svd': choose a registered one \[.*'deep_svdd'.*\] or a .pt file"),
         ({"detector": "vae", "detector_kwargs": {"latent": 4}}, r"Unknown hyperparameters \['latent'\] of detector 'vae'"),
+        # the detector's own values and its fit()'s, refused before learn() fits it
+        (
+            {"detector": "action_density", "detector_kwargs": {"hidden_sizes": (0,)}},
+            r"detector 'action_density': hidden_sizes must hold whole numbers >= 1 \(layer widths\), got \(0,\)",
+        ),
+        ({"detector": "dagmm", "detector_kwargs": {"n_components": 0}}, "detector 'dagmm': n_components must be a whole"),
+        ({"detector_fit_kwargs": {"epochs": -1}}, "detector_fit_kwargs: epochs must be a whole number >= 1, got -1"),
+        ({"detector_fit_kwargs": {"lr": 0.0}}, "detector_fit_kwargs: lr must be a number > 0, got 0.0"),
+        ({"detector_fit_kwargs": {"epoch": 3}}, r"detector_fit_kwargs: Unknown arguments \['epoch'\] of a detector's fit\(\)"),
     ],
 )
 def test_arguments_that_cannot_train_are_refused_at_construction(kwargs: dict[str, Any], message: str) -> None:

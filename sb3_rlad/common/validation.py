@@ -8,3 +8,21 @@ from typing import TypeGuard
 def is_finite_number(value: object) -> TypeGuard[float]:
     """:return: Whether ``value`` is a finite real number (a bool, a string or None is not)"""
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def is_count(value: object) -> TypeGuard[int]:
+    """:return: Whether ``value`` is a whole number >= 1 (a bool is not)"""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+
+def check_sizes(**sizes: object) -> None:
+    """
+    :param sizes: Sizes by name: whole numbers, or sequences of them (the widths of a network's hidden layers)
+    :raise ValueError: For a size that is not a whole number >= 1
+    """
+    for name, value in sizes.items():
+        if isinstance(value, (tuple, list)):
+            if not all(is_count(width) for width in value):
+                raise ValueError(f"{name} must hold whole numbers >= 1 (layer widths), got {value!r}")
+        elif not is_count(value):
+            raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")

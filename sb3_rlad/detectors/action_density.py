@@ -4,6 +4,7 @@ from typing import Any, ClassVar
 
 import torch as th
 
+from sb3_rlad.common.validation import check_sizes
 from sb3_rlad.detectors.base import BaseDetector
 from sb3_rlad.detectors.networks import action_mixture, mixture_density_network
 from sb3_rlad.detectors.training import TrainingConfig
@@ -55,8 +56,7 @@ class ActionDensity(BaseDetector):
             weight_decay=weight_decay,
             atanh_actions=atanh_actions,
         )
-        if n_components < 1:
-            raise ValueError(f"n_components must be at least 1, got {n_components}")
+        check_sizes(hidden_sizes=hidden_sizes, n_components=n_components)
         if not min_log_std < max_log_std:
             raise ValueError(f"min_log_std ({min_log_std}) must be below max_log_std ({max_log_std})")
         self.hidden_sizes = tuple(hidden_sizes)

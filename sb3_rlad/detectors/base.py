@@ -15,6 +15,7 @@ from stable_baselines3.common.utils import get_device
 from torch import nn
 
 from sb3_rlad.common.files import atomic_path
+from sb3_rlad.common.validation import check_sizes, is_finite_number
 from sb3_rlad.detectors.action_model import ACTION_MODEL_BATCH_SIZE, ACTION_MODEL_LR, ResidualActionModel
 from sb3_rlad.detectors.checkpoint import FILE_FORMAT, FORMAT_VERSION
 from sb3_rlad.detectors.inputs import (
@@ -172,11 +173,12 @@ class BaseDetector(nn.Module, ABC):
         :return: This detector
         """
         check_progress_bar(progress_bar)
+        self.check_fit_arguments(epochs=epochs, batch_size=batch_size, lr=lr)
         device = get_device(device)
         pairs = training_data(data, device)
         inputs = atanh_of_actions(pairs.inputs, pairs.action_dim, check_range=True) if self.atanh_actions else pairs.inputs
-        batch_size = batch_size or self.default_batch_size
-        lr = lr or self.default_lr
+        batch_size = self.default_batch_size if batch_size is None else batch_size
+        lr = self.default_lr if lr is None else lr
         start = time.perf_counter()
         self.calibration_stats = {}
         self.dataset_name = pairs.dataset_name
@@ -229,6 +231,26 @@ class BaseDetector(nn.Module, ABC):
                 "differentiable = True (deep_svdd, dagmm, action_density, vae, rnd)"
             )
         return self._score_inputs(self._concat_inputs(observations, actions))
+
+    @staticmethod
+    def check_fit_arguments(**kwargs: Any) -> None:
+        """
+        Refuse, before any data is loaded, what :meth:`fit` would refuse (an RLAD model checks its
+        ``detector_fit_kwargs`` when it is made, not when the detector is fitted).
+
+        :param kwargs: Keyword arguments of :meth:`fit`
+        :raise ValueError: For an argument that :meth:`fit` does not take, or a value out of its range
+        """
+        accepted = [name for name in inspect.signature(BaseDetector.fit).parameters if name not in ("self", "data")]
+        unknown = sorted(set(kwargs) - set(accepted))
+        if unknown:
+            raise ValueError(f"Unknown arguments {unknown} of a detector's fit(); it takes {accepted}")
+        for name in ("epochs", "batch_size"):
+            if kwargs.get(name) is not None:
+                check_sizes(**{name: kwargs[name]})
+        lr = kwargs.get("lr")
+        if lr is not None and not (is_finite_number(lr) and lr > 0):
+            raise ValueError(f"lr must be a number > 0, got {lr!r}")
 
     def save(self, path: str | os.PathLike) -> None:
         """

@@ -6,6 +6,7 @@ from typing import Any, ClassVar
 import torch as th
 import torch.nn.functional as F
 
+from sb3_rlad.common.validation import check_sizes
 from sb3_rlad.detectors.base import ActionFeatures, BaseDetector
 from sb3_rlad.detectors.networks import mlp
 from sb3_rlad.detectors.training import CHUNK_SIZE, TrainingConfig
@@ -116,6 +117,12 @@ class DAGMM(BaseDetector):
             weight_decay=weight_decay,
             action_features=action_features,
             atanh_actions=atanh_actions,
+        )
+        check_sizes(
+            hidden_sizes=hidden_sizes,
+            latent_dim=latent_dim,
+            estimation_hidden_sizes=estimation_hidden_sizes,
+            n_components=n_components,
         )
         self.hidden_sizes = tuple(hidden_sizes)
         self.latent_dim = latent_dim

@@ -38,8 +38,13 @@ def make_detector(name: str, **kwargs: Any) -> BaseDetector:
     :param name: Registry name, e.g. ``"deep_svdd"`` or ``"dagmm"``
     :param kwargs: Hyperparameters for the detector's constructor
     :return: An unfitted detector
+    :raise ValueError: For an unknown name, or hyperparameters the detector does not take, lacks or refuses
     """
-    return registered_detector(name, kwargs)(**kwargs)
+    detector_class = registered_detector(name, kwargs)
+    try:
+        return detector_class(**kwargs)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"detector {name!r}: {error}") from error
 
 
 def registered_detector(name: str, kwargs: dict[str, Any]) -> type[BaseDetector]:

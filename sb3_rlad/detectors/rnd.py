@@ -9,6 +9,7 @@ import torch as th
 import torch.nn.functional as F
 from torch import nn
 
+from sb3_rlad.common.validation import check_sizes
 from sb3_rlad.detectors.base import BaseDetector
 from sb3_rlad.detectors.networks import mlp
 from sb3_rlad.detectors.training import TrainingConfig
@@ -119,8 +120,7 @@ class RND(BaseDetector):
         )
         if not hidden_sizes:
             raise ValueError("hidden_sizes needs at least one hidden layer")
-        if embedding_dim < 1:
-            raise ValueError(f"embedding_dim must be at least 1, got {embedding_dim}")
+        check_sizes(hidden_sizes=hidden_sizes, embedding_dim=embedding_dim)
         self.hidden_sizes = tuple(hidden_sizes)
         self.embedding_dim = embedding_dim
 

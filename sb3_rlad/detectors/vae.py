@@ -8,6 +8,7 @@ from typing import Any, ClassVar
 import torch as th
 from torch import nn
 
+from sb3_rlad.common.validation import check_sizes
 from sb3_rlad.detectors.base import BaseDetector
 from sb3_rlad.detectors.networks import mlp
 from sb3_rlad.detectors.training import TrainingConfig
@@ -71,12 +72,11 @@ class VAE(BaseDetector):
             weight_decay=weight_decay,
             atanh_actions=atanh_actions,
         )
-        if latent_dim is not None and latent_dim < 1:
-            raise ValueError(f"latent_dim must be at least 1, got {latent_dim}")
+        check_sizes(hidden_sizes=hidden_sizes, n_samples=n_samples)
+        if latent_dim is not None:  # None: twice the action dimension
+            check_sizes(latent_dim=latent_dim)
         if beta_kl < 0:
             raise ValueError(f"beta_kl must be non-negative, got {beta_kl}")
-        if n_samples < 1:
-            raise ValueError(f"n_samples must be at least 1, got {n_samples}")
         self.hidden_sizes = tuple(hidden_sizes)
         self.latent_dim = latent_dim
         self.beta_kl = beta_kl

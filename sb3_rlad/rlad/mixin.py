@@ -127,8 +127,13 @@ class RLADMixin(OfflineAlgorithm):
         # SHA-256 of the detector file written by the last save(): load() checks the file beside the zip against it
         self.detector_file_sha256: str | None = None
         self._pending_detector = None if self.detector_name else detector
-        if self.detector_name is not None:
+        if self.detector_name is not None:  # bad settings are refused now, not when learn() fits the detector
             self._check_differentiable(registered_detector(self.detector_name, self.detector_kwargs))
+            make_detector(self.detector_name, **self.detector_kwargs)
+            try:
+                BaseDetector.check_fit_arguments(**self.detector_fit_kwargs)
+            except ValueError as error:
+                raise ValueError(f"detector_fit_kwargs: {error}") from error
         super().__init__(policy, env, **kwargs)
 
     @property
