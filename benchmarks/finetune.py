@@ -147,7 +147,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     rows = f"{FINETUNED},{SCRATCH}"
     parser.add_argument("--rows", default=rows, help=f"comma-separated rows to run (default {rows}); the table has all")
-    parser.add_argument("--seeds", default=DEFAULT_SEEDS, help=f"seeds, run one after the other (default {DEFAULT_SEEDS})")
+    parser.add_argument(
+        "--seeds",
+        type=benchmark.seeds_argument,
+        default=DEFAULT_SEEDS,
+        help=f"seeds, run one after the other (default {DEFAULT_SEEDS})",
+    )
     parser.add_argument("--offline-steps", type=int, default=30_000, help="gradient steps offline (default 30,000)")
     parser.add_argument("--online-steps", type=int, default=30_000, help="environment steps online (default 30,000)")
     parser.add_argument("--eval-freq", type=int, default=2500, help="steps between evaluations (default 2,500)")

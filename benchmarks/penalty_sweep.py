@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated names of SETTINGS")
     parser.add_argument("--datasets", default=DATASETS, help=f"comma-separated dataset ids (default {DATASETS})")
-    parser.add_argument("--seeds", default="0", help="seeds (default 0)")
+    parser.add_argument("--seeds", type=benchmark.seeds_argument, default="0", help="seeds (default 0)")
     parser.add_argument("-n", "--n-timesteps", type=int, default=30_000, help="gradient steps per run (default 30,000)")
     parser.add_argument("--eval-freq", type=int, default=5000, help="gradient steps between evaluations (default 5,000)")
     parser.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation (default 10)")

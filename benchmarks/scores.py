@@ -44,7 +44,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", default=ALGOS, help=f"comma-separated zoo algorithms (default {ALGOS})")
     parser.add_argument("--datasets", default=DATASETS, help="comma-separated dataset ids or sb3_rlad.benchmark presets")
-    parser.add_argument("--seeds", default=DEFAULT_SEEDS, help=f"seeds, run one after the other (default {DEFAULT_SEEDS})")
+    parser.add_argument(
+        "--seeds",
+        type=benchmark.seeds_argument,
+        default=DEFAULT_SEEDS,
+        help=f"seeds, run one after the other (default {DEFAULT_SEEDS})",
+    )
     parser.add_argument("-n", "--n-timesteps", type=int, default=30_000, help="gradient steps per run (default 30,000)")
     parser.add_argument("--max-workers", type=int, default=2, help="runs at a time (default 2)")
     parser.add_argument("-f", "--log-folder", type=Path, default=RESULTS, help=f"log folder (default {RESULTS})")

@@ -22,6 +22,7 @@ import argparse
 import importlib.util
 import itertools
 import os
+import re
 import sys
 import time
 from collections.abc import Sequence
@@ -67,12 +68,25 @@ def parse_seeds(text: str) -> list[int]:
     """
     :param text: ``"0-4"``, ``"0,2,5"`` or a mix (``"0-2,7"``)
     :return: The seeds
+    :raise ValueError: For a part that is neither a seed nor an ascending range of seeds
     """
     seeds: list[int] = []
     for part in text.split(","):
-        first, _, last = part.partition("-")
-        seeds.extend(range(int(first), int(last or first) + 1))
+        bounds = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
+        first, last = (None, None) if bounds is None else (int(bounds[1]), int(bounds[2] or bounds[1]))
+        if first is None or last is None or last < first:
+            raise ValueError(f"seeds: {part!r} is neither a seed (a whole number >= 0) nor a range such as 0-4")
+        seeds.extend(range(first, last + 1))
     return seeds
+
+
+def seeds_argument(text: str) -> str:
+    """:return: ``text``, once :func:`parse_seeds` reads it (the ``type`` of a ``--seeds`` option)"""
+    try:
+        parse_seeds(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from error
+    return text
 
 
 def union(*lists: str) -> str:
@@ -104,7 +118,7 @@ def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m sb3_rlad.benchmark", description=__doc__)
     parser.add_argument("--algos", default="rlad_sac,sac", help=f"Comma-separated algorithms of {sorted(ALGOS)}")
     parser.add_argument("--datasets", default="pendulum", help=f"Comma-separated dataset ids or presets {sorted(PRESETS)}")
-    parser.add_argument("--seeds", default="0-4", help="Seeds: 0-4, 0,1,2 or a mix (default 0-4)")
+    parser.add_argument("--seeds", type=seeds_argument, default="0-4", help="Seeds: 0-4, 0,1,2 or a mix (default 0-4)")
     parser.add_argument("-n", "--n-timesteps", type=int, default=-1, help="Gradient steps per run (default: the zoo config's)")
     parser.add_argument("--eval-freq", type=int, default=5000, help="Evaluate every n gradient steps; D4RL: 5000")
     parser.add_argument("--eval-episodes", type=int, default=10, help="Episodes per evaluation; D4RL: 10")
@@ -265,6 +279,8 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     """
     parser = make_parser()
     args = parser.parse_args(argv)
+    if args.max_workers < 1:
+        parser.error(f"--max-workers must be a whole number >= 1, got {args.max_workers}")
     if args.ray_address and args.backend != "ray":
         parser.error("--ray-address needs --backend ray")
     if args.backend == "ray" and importlib.util.find_spec("ray") is None:

@@ -54,6 +54,23 @@ def test_grid_parsing() -> None:
     assert benchmark.seed_union("0-2", "4,1-3") == "0,1,2,3,4"
 
 
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--seeds", "2-0"], "'2-0' is neither a seed"),  # an empty range used to plan no run and say nothing
+        (["--seeds", "0,a"], "'a' is neither a seed"),  # a traceback before
+        (["--max-workers", "0"], "--max-workers must be a whole number >= 1, got 0"),  # the executor's traceback before
+    ],
+)
+def test_a_grid_that_cannot_run_is_refused_before_it_plans(
+    extra: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        benchmark.main(["--algos", "sac", "--datasets", "pendulum", "-f", str(tmp_path), *extra])
+    assert exit_info.value.code == 2 and message in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
 def hand_summary(logs: Path) -> dict[tuple[str, str, str], tuple[float, float]]:
     """(algo, dataset, metric) -> (mean, std over seeds), straight from the runs' evaluations.npz."""
     expected = {}
