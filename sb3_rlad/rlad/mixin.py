@@ -385,17 +385,12 @@ class RLADMixin(OfflineAlgorithm):
         :param kwargs: :meth:`OfflineAlgorithm.finetune`'s other arguments
         :return: The fine-tuned model
         """
-        schedules = {"penalty_decay_steps": penalty_decay_steps, "detector_refit_interval": detector_refit_interval}
-        shares = {"penalty_final_scale": penalty_final_scale, "online_penalty_scale": online_penalty_scale}
-        self.check_finetune_arguments(
-            total_timesteps,
-            self._collecting_envs(env),
-            penalty_decay_steps=penalty_decay_steps,
-            penalty_final_scale=penalty_final_scale,
-            online_penalty_scale=online_penalty_scale,
-            detector_refit_interval=detector_refit_interval,
-            **kwargs,
-        )
+        schedules: dict[str, Any] = {
+            "penalty_decay_steps": penalty_decay_steps,
+            "detector_refit_interval": detector_refit_interval,
+        }
+        shares: dict[str, Any] = {"penalty_final_scale": penalty_final_scale, "online_penalty_scale": online_penalty_scale}
+        self.check_finetune_arguments(total_timesteps, self._collecting_envs(env), **schedules, **shares, **kwargs)
         for name, steps in schedules.items():
             if steps is not None:
                 setattr(self, name, steps)
