@@ -379,7 +379,9 @@ class RLADMixin(OfflineAlgorithm):
         :param penalty_final_scale: Share of the penalties' strength at the end of the decay and after it, in
             [0, 1]; default: the value of the previous call (0 at first)
         :param online_penalty_scale: Share of the penalties' strength on the online rows of each batch, in [0, 1]
-            (1: the same as on the dataset's rows, 0: none); default: the value of the previous call (1 at first)
+            (1: the same as on the dataset's rows, 0: none); default: the value of the previous call (1 at first).
+            The actor penalty is a mean weighted by the shares, so a batch of online rows only
+            (``offline_fraction=0``) keeps its full strength for any share above 0
         :param detector_refit_interval: Environment steps between two refits of the detector (0: never); default:
             the value of the previous call (0 at first)
         :param kwargs: :meth:`OfflineAlgorithm.finetune`'s other arguments
