@@ -32,7 +32,7 @@ from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.safe_load import LITERALS_KEY, check_saved_algorithm, literal_objects, safe_custom_objects
 from sb3_rlad.common.target_update import TargetUpdater
-from sb3_rlad.common.validation import is_finite_number
+from sb3_rlad.common.validation import is_finite_number, is_whole_number
 
 DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | Sequence[str | minari.MinariDataset]
 CompileSetting: TypeAlias = bool | Literal["auto"]
@@ -619,7 +619,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         settings.apply_defaults()
         given = settings.arguments
         for name, minimum in (("total_timesteps", 1), ("train_freq", 1), ("gradient_steps", 0), ("learning_starts", 0)):
-            if not (isinstance(given[name], int) and not isinstance(given[name], bool) and given[name] >= minimum):
+            if not is_whole_number(given[name], minimum):
                 raise ValueError(f"finetune(): {name} must be a whole number >= {minimum}, got {given[name]!r}")
         if total_timesteps % (given["train_freq"] * n_envs):
             raise ValueError(

@@ -10,9 +10,9 @@ def is_finite_number(value: object) -> TypeGuard[float]:
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def is_count(value: object) -> TypeGuard[int]:
-    """:return: Whether ``value`` is a whole number >= 1 (a bool is not)"""
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+def is_whole_number(value: object, minimum: int) -> TypeGuard[int]:
+    """:return: Whether ``value`` is a whole number >= ``minimum`` (a bool is not)"""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= minimum
 
 
 def check_sizes(**sizes: object) -> None:
@@ -22,7 +22,7 @@ def check_sizes(**sizes: object) -> None:
     """
     for name, value in sizes.items():
         if isinstance(value, (tuple, list)):
-            if not all(is_count(width) for width in value):
+            if not all(is_whole_number(width, 1) for width in value):
                 raise ValueError(f"{name} must hold whole numbers >= 1 (layer widths), got {value!r}")
-        elif not is_count(value):
+        elif not is_whole_number(value, 1):
             raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")

@@ -11,7 +11,7 @@ from sb3_rlad.common.files import file_sha256
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline import OfflineAlgorithm
-from sb3_rlad.common.validation import is_finite_number
+from sb3_rlad.common.validation import is_finite_number, is_whole_number
 from sb3_rlad.detectors import BaseDetector, DetectorFileError, load_detector, make_detector
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY, registered_detector
 from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
@@ -417,7 +417,7 @@ class RLADMixin(OfflineAlgorithm):
         """:meth:`OfflineAlgorithm.check_finetune_arguments`, and the RLAD terms' settings of :meth:`finetune`"""
         schedules = {"penalty_decay_steps": penalty_decay_steps, "detector_refit_interval": detector_refit_interval}
         for name, steps in schedules.items():
-            if steps is not None and not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 0):
+            if steps is not None and not is_whole_number(steps, 0):
                 raise ValueError(f"{name} must be a whole number >= 0, got {steps!r}")
         shares = {"penalty_final_scale": penalty_final_scale, "online_penalty_scale": online_penalty_scale}
         for name, share in shares.items():
