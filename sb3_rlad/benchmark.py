@@ -73,10 +73,9 @@ def parse_seeds(text: str) -> list[int]:
     seeds: list[int] = []
     for part in text.split(","):
         bounds = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
-        first, last = (None, None) if bounds is None else (int(bounds[1]), int(bounds[2] or bounds[1]))
-        if first is None or last is None or last < first:
+        if bounds is None or int(bounds[2] or bounds[1]) < int(bounds[1]):
             raise ValueError(f"seeds: {part!r} is neither a seed (a whole number >= 0) nor a range such as 0-4")
-        seeds.extend(range(first, last + 1))
+        seeds.extend(range(int(bounds[1]), int(bounds[2] or bounds[1]) + 1))
     return seeds
 
 

@@ -109,11 +109,10 @@ class RLADMixin(OfflineAlgorithm):
         self.penalty_decay_steps = 0
         self.penalty_final_scale = 0.0
         self.online_penalty_scale = 1.0
-        # The coming batches' rows that the actor penalty scores (None: all; the dataset's first n when the online
-        # rows are spared) and each row's share of the penalties (None: all the same)
-        self._penalized_rows: int | None = None
-        self._row_penalty_scales: th.Tensor | None = None
+        # The coming batches' layout (batch size, dataset rows, online share; None: every row penalized alike) and
+        # each row's share of the penalties
         self._row_penalty_key: tuple[int, int, float] | None = None
+        self._row_penalty_scales: th.Tensor | None = None
         self.detector_refit_interval = 0
         self.detector_refits = 0
         self.weight_fn = weight_fn
@@ -232,12 +231,18 @@ class RLADMixin(OfflineAlgorithm):
         rows = None
         if self.online_penalty_scale < 1 and isinstance(self.replay_buffer, MixedReplayBuffer):
             rows = (batch_size, self.replay_buffer.offline_rows(batch_size), self.online_penalty_scale)
-        self._penalized_rows = rows[1] if rows is not None and rows[2] == 0 else None
         # A new tensor only when the rows change, so that a compiled update keeps its graph
         if rows != self._row_penalty_key:
             self._row_penalty_key = rows
             self._row_penalty_scales = None if rows is None else _row_penalty_scales(*rows, device=self.device)
         super().train(gradient_steps, batch_size)
+
+    @property
+    def _penalized_rows(self) -> int | None:
+        """:return: How many of the batch's first rows the actor penalty scores: None for all, the dataset's rows when
+        the online ones are spared"""
+        layout = self._row_penalty_key
+        return layout[1] if layout is not None and layout[2] == 0 else None
 
     # Weights and penalties used by train()
 
@@ -483,7 +488,6 @@ class RLADMixin(OfflineAlgorithm):
             "_score_median",
             "_score_scale",
             "penalty_scale",
-            "_penalized_rows",
             "_row_penalty_scales",
             "_row_penalty_key",
         ]
