@@ -44,6 +44,10 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
         "rlad_sac",
         [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
     ),
+    "sac_actor3_ent0.05_normalized": (
+        "rlad_sac",
+        [*DENSITY, "actor_penalty:3", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
+    ),
     "sac_actor0.1_floor0_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "actor_penalty_floor:0", "target_penalty:0", "ent_coef:0.05", NORMALIZED],

@@ -102,6 +102,8 @@ def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[
     recommended = {"detector": density, "weight_fn": "none", "actor_penalty": 0.1, "ent_coef": 0.05}
     settings: dict[str, tuple[type[OfflineAlgorithm], dict[str, Any]]] = {
         "OfflineSAC": (OfflineSAC, {}),
+        # The recommended setting without its actor penalty: the reference of the penalty's cost
+        "OfflineSAC ent_coef=0.05": (OfflineSAC, {"ent_coef": 0.05}),
         "RLADSAC deep_svdd (paper weights)": (RLADSAC, {"detector": svdd}),
         "RLADSAC dagmm (paper weights)": (RLADSAC, {"detector": DAGMM().fit(buffer, epochs=1, seed=0, device="cpu")}),
         "RLADSAC action_density penalties": (RLADSAC, penalties),

@@ -1,4 +1,4 @@
-"""The conditional detectors of the behaviour policy: the VAE (SPOT) and RND (SAC-RND)."""
+"""The conditional detectors of the behaviour policy: the mixture density (ActionDensity), the VAE (SPOT) and RND (SAC-RND)."""
 
 import copy
 from pathlib import Path
@@ -9,17 +9,18 @@ import pytest
 import torch as th
 from sklearn.metrics import roc_auc_score
 
-from sb3_rlad.detectors import RND, VAE, BaseDetector, TrainingConfig, load_detector, make_detector
+from sb3_rlad.detectors import RND, VAE, ActionDensity, BaseDetector, TrainingConfig, load_detector, make_detector
 from sb3_rlad.detectors.vae import SCORING_NOISE_SEED
 
 OBS_DIM, ACTION_DIM = 3, 2
 SMALL: dict[str, dict[str, Any]] = {
+    "action_density": {"hidden_sizes": (32, 32), "n_components": 3},
     "vae": {"hidden_sizes": (32, 32), "n_samples": 4},
     "rnd": {"hidden_sizes": (32, 32), "embedding_dim": 8},
 }
 FIT_KWARGS: dict[str, Any] = {"epochs": 30, "batch_size": 128, "seed": 0, "device": "cpu"}
 # The small predictor learns slowly at RND's default learning rate
-FIT_OVERRIDES: dict[str, dict[str, Any]] = {"vae": {}, "rnd": {"epochs": 60, "lr": 1e-3}}
+FIT_OVERRIDES: dict[str, dict[str, Any]] = {"action_density": {}, "vae": {}, "rnd": {"epochs": 60, "lr": 1e-3}}
 
 
 def conditional_pairs(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -86,6 +87,26 @@ def test_a_step_against_the_gradient_lowers_the_score(detector: BaseDetector) ->
     assert (small_step < scores.detach()).float().mean() > 0.98
     large_step = detector.score(observations, actions.detach() - 0.1 * direction)
     assert large_step.mean() < 0.95 * scores.detach().mean()
+
+
+@pytest.mark.parametrize("observations_need_gradient", [False, True])
+def test_action_density_state_network_stays_out_of_the_actions_gradient(
+    fitted: dict[str, BaseDetector], observations_need_gradient: bool
+) -> None:
+    """An actor penalty differentiates with respect to the actions only: the mixture's state network, which does not
+    see them, is then not part of the graph (its backward pass would cost as much as its forward for nothing)."""
+    density = fitted["action_density"]
+    assert isinstance(density, ActionDensity)
+    outputs = []
+    hook = density.network.register_forward_hook(lambda module, inputs, output: outputs.append(output))
+    observations, actions = (th.as_tensor(array) for array in conditional_pairs(8, seed=6))
+    try:
+        density.requires_grad_(False)
+        density.differentiable_score(observations.requires_grad_(observations_need_gradient), actions.requires_grad_())
+    finally:
+        hook.remove()
+        density.requires_grad_(True)
+    assert outputs[0].requires_grad is observations_need_gradient
 
 
 def test_vae_score_is_the_negative_elbo_over_fixed_latent_draws(fitted: dict[str, BaseDetector]) -> None:

@@ -69,14 +69,13 @@ class ActionDensity(BaseDetector):
         obs_dim = input_dim - self.action_dim
         self.network = mixture_density_network(obs_dim, self.action_dim, self.hidden_sizes, self.n_components)
 
-    def _log_likelihood(self, standardized: th.Tensor) -> th.Tensor:
-        """``log p(a | s)`` of standardized (s, a) rows, shape (n,)."""
-        observations, actions = self._split_pairs(standardized)
+    def _log_likelihood(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """``log p(a | s)`` of standardized observations and actions, shape (n,)."""
         mixture = action_mixture(self.network, observations, self.n_components, self.min_log_std, self.max_log_std)
         return mixture.log_likelihood(actions)
 
     def _loss(self, standardized: th.Tensor) -> th.Tensor:
-        return -self._log_likelihood(standardized).mean()
+        return -self._log_likelihood(*self._split_pairs(standardized)).mean()
 
     def _train_standardized(self, train: th.Tensor, validation: th.Tensor, config: TrainingConfig) -> dict[str, Any]:
         return {"losses": self._run_phase(self._loss, list(self.parameters()), train, validation, config, "ActionDensity")}
@@ -86,5 +85,19 @@ class ActionDensity(BaseDetector):
         self._input_scale = self.input_std.reciprocal()
         self._input_shift = -self.input_mean * self._input_scale
 
+    def _score_pair(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """``-log p(a | s)`` of raw observations and (atanh-mapped) actions, shape (n,)."""
+        n_obs = observations.shape[1]
+        shift, scale = self._input_shift, self._input_scale
+        return -self._log_likelihood(
+            th.addcmul(shift[:n_obs], observations, scale[:n_obs]), th.addcmul(shift[n_obs:], actions, scale[n_obs:])
+        )
+
     def _score(self, inputs: th.Tensor) -> th.Tensor:
-        return -self._log_likelihood(th.addcmul(self._input_shift, inputs, self._input_scale))
+        return self._score_pair(*self._split_pairs(inputs))
+
+    def differentiable_score(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        # The state network reads the observations as given, not their columns of the concatenated pair, which
+        # carry the actions' gradient: an actor penalty's backward pass then skips that network
+        actions = self._split_pairs(self._concat_inputs(observations, actions))[1]
+        return self._score_pair(th.as_tensor(observations, dtype=th.float32, device=self.device), actions)
