@@ -89,7 +89,8 @@ def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[
     Each variant: a function doing n gradient steps (eager, then compiled where the algorithm has the path; the
     rows of :data:`FINETUNE_ROWS` also on a fine-tuning batch, half from online transitions).
 
-    :param only: Keep the variants whose label contains this text (and SB3's SAC, the baseline)
+    :param only: Keep the variants whose label contains one of these comma-separated texts (and SB3's SAC, the
+        baseline)
     """
     sac = SAC("MlpPolicy", buffer.make_env(), batch_size=BATCH_SIZE, policy_kwargs=dict(POLICY_KWARGS), seed=0, device="cpu")
     sac.replay_buffer = buffer
@@ -131,7 +132,12 @@ def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[
             variants[name] = partial(train_on, model, buffer)
             if label in FINETUNE_ROWS:
                 variants[f"{name}, fine-tuning batch"] = partial(train_on, model, fine_tuning_buffer(buffer))
-    return {label: step for label, step in variants.items() if only is None or only in label or label == BASELINE}
+    kept = None if only is None else only.split(",")
+    return {
+        label: step
+        for label, step in variants.items()
+        if kept is None or label == BASELINE or any(text in label for text in kept)
+    }
 
 
 def train_on(model: OfflineAlgorithm, buffer: OfflineReplayBuffer | MixedReplayBuffer, gradient_steps: int) -> None:
@@ -156,7 +162,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--steps", type=int, default=500, help="gradient steps per measurement")
     parser.add_argument("--repeats", type=int, default=3, help="measurements per variant")
-    parser.add_argument("--only", help="measure only the variants whose label contains this text (and the baseline)")
+    parser.add_argument(
+        "--only", help="measure only the variants whose label contains one of these comma-separated texts (and SB3's SAC)"
+    )
     args = parser.parse_args()
     th.set_num_threads(args.threads)
 
