@@ -128,6 +128,31 @@ def test_the_recommended_setting_takes_the_stronger_penalty_on_hopper_only() -> 
     assert resolve_hyperparams("rlad_sac", "mini-d4rl/walker2d/medium-v0")["actor_penalty"] == 0.1
 
 
+def test_the_recommended_setting_lightens_the_penalties_online_on_halfcheetah_only() -> None:
+    """The halfcheetah entries of rlad_sac spare the online transitions and decay the penalties when fine-tuned, and
+    are the default entry offline."""
+    finetuning = {"finetune_steps": 30_000}
+    default = resolve_hyperparams("rlad_sac", "default", overrides=finetuning)
+    keys = (
+        "mini-d4rl/halfcheetah/medium-v0",
+        "mini-d4rl/halfcheetah/medium-replay-v0",
+        "mini-d4rl/halfcheetah/medium-expert-v0",
+    )
+    for key in keys:
+        halfcheetah = resolve_hyperparams("rlad_sac", key, overrides=finetuning)
+        assert halfcheetah["finetune_kwargs"] == {**default["finetune_kwargs"], "penalty_decay_steps": 30_000,
+                                                  "online_penalty_scale": 0}  # fmt: skip
+        different = {
+            name for name in default if name not in ("dataset", "finetune_kwargs") and halfcheetah[name] != default[name]
+        }
+        assert not different
+        offline = resolve_hyperparams("rlad_sac", key)
+        assert "finetune_kwargs" not in offline and offline["actor_penalty"] == default["actor_penalty"]
+    walker = resolve_hyperparams("rlad_sac", "mini-d4rl/walker2d/medium-v0", overrides=finetuning)
+    assert walker["finetune_kwargs"] == default["finetune_kwargs"]
+    assert default["finetune_kwargs"]["penalty_decay_steps"] == 0 and "online_penalty_scale" not in default["finetune_kwargs"]
+
+
 def test_train_writes_a_complete_run_and_evaluate_reads_it(conf: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     logs = tmp_path / "logs"
     folder = train.main(train_args(conf, logs, "-params", "learning_rate:1e-3"))

@@ -11,8 +11,9 @@
 # - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
 #   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
 # One setting for every dataset family (no per-dataset search): the hopper datasets take a stronger actor penalty
-# (lambda = 1, measured better on all three; docs: benchmarks page), every other entry differs from 'default' only
-# in its dataset.
+# (lambda = 1, measured better on all three; docs: benchmarks page), the halfcheetah ones lighter penalties when
+# fine-tuned (measured on medium-replay; docs: fine-tuning page), every other entry differs from 'default' only in
+# its dataset.
 
 default: &rlad-sac-defaults
   # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
@@ -63,12 +64,17 @@ mini-d4rl/walker2d/medium-expert-v0:
   <<: *rlad-sac-defaults
   dataset: [mini-d4rl/walker2d/medium-v0, mini-d4rl/walker2d/expert-v0]
 
-mini-d4rl/halfcheetah/medium-v0:
+# HalfCheetah, fine-tuning: no penalty on the agent's own transitions, and the dataset rows' penalty decayed to 0 over
+# the first 30,000 environment steps. Its episodes never end early, so the agent can leave the data without falling,
+# and the penalties kept hold it near the medium-replay data's returns (docs: the fine-tuning page).
+# For other HalfCheetah data: the same finetune_kwargs through -params "finetune_kwargs:dict(...)"
+mini-d4rl/halfcheetah/medium-v0: &rlad-sac-halfcheetah
   <<: *rlad-sac-defaults
+  finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1, penalty_decay_steps=30000, online_penalty_scale=0)"
 mini-d4rl/halfcheetah/medium-replay-v0:
-  <<: *rlad-sac-defaults
+  <<: *rlad-sac-halfcheetah
 mini-d4rl/halfcheetah/medium-expert-v0:
-  <<: *rlad-sac-defaults
+  <<: *rlad-sac-halfcheetah
   dataset: [mini-d4rl/halfcheetah/medium-v0, mini-d4rl/halfcheetah/expert-v0]
 
 # === The paper's 8 Adroit tasks (Minari's D4RL ports: Gymnasium-Robotics AdroitHand*-v1, 200-step episodes) ===

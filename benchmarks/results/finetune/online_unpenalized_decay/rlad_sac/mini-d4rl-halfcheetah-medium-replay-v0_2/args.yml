@@ -1,0 +1,29 @@
+algo: rlad_sac
+conf_file: null
+dataset: null
+detector: null
+detector_epochs: null
+device: auto
+env: mini-d4rl/halfcheetah/medium-replay-v0
+eval_episodes: 10
+eval_freq: 2500
+finetune_steps: 30000
+hyperparams:
+  finetune_kwargs:
+    offline_fraction: 0.5
+    learning_starts: 0
+    train_freq: 1
+    gradient_steps: 1
+    penalty_decay_steps: 30000
+    online_penalty_scale: 0
+log_folder: benchmarks/results/finetune/online_unpenalized_decay
+log_interval: 1000
+n_timesteps: 30000
+num_threads: 1
+progress: false
+save_freq: 10000
+seed: 1
+tensorboard_log: null
+trained_agent: ''
+trust_files: false
+verbose: 1
