@@ -9,6 +9,7 @@ from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.bc import BC, GaussianBC
 from sb3_rlad.bear import BEAR
 from sb3_rlad.common import fast_step, offline
+from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.fast_step import FunctionalAdam, adam_tensors, adam_update
 from sb3_rlad.cql import CQL
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
@@ -113,6 +114,24 @@ def test_adam_tensors_refuse_other_optimizers() -> None:
         adam_tensors(th.optim.SGD([param], lr=0.1))
     with pytest.raises(ValueError, match="no options: it uses amsgrad"):
         adam_tensors(th.optim.Adam([param], amsgrad=True))
+
+
+@pytest.mark.parametrize("use_sde", [False, True])
+def test_several_actions_per_observation_are_those_of_the_repeated_observations(
+    pendulum: OfflineReplayBuffer, use_sde: bool
+) -> None:
+    """CQL's and BEAR's sampled actions: the actor runs once per observation, the samples are those of the repeats."""
+    model = OfflineSAC("MlpPolicy", dataset=pendulum, seed=0, device="cpu", policy_kwargs=small_net(), use_sde=use_sde)
+    observations = pendulum.sample(5).observations
+    noise = th.randn(15, 1)
+    th.manual_seed(0)
+    actions, log_prob = actor_log_prob(model.actor, observations, None if use_sde else noise, n_samples=3)
+    th.manual_seed(0)
+    expected = actor_log_prob(model.actor, observations.repeat_interleave(3, 0), None if use_sde else noise)
+    assert actions.shape == (15, 1) and log_prob.shape == (15, 1)
+    th.testing.assert_close((actions, log_prob), expected)
+    # Each copy of an observation has its own draw (gSDE's noise is a function of the observation: equal copies)
+    assert th.allclose(actions[0], actions[1]) == use_sde
 
 
 def test_compiled_update_is_the_eager_update_saved_and_loaded(

@@ -291,7 +291,7 @@ class BEAR(OfflineAlgorithm, SAC):
         """
         batch_size, n_samples = data.next_observations.shape[0], self.n_target_samples
         next_observations = data.next_observations.repeat_interleave(n_samples, dim=0)
-        next_actions, next_log_prob = actor_log_prob(self.actor, next_observations, noise)
+        next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, noise, n_samples)
         next_q_values = th.cat(self.critic_target(next_observations, next_actions), dim=1)
         lmbda = self.ensemble_lambda
         values = lmbda * next_q_values.min(dim=1).values + (1 - lmbda) * next_q_values.max(dim=1).values

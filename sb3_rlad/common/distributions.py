@@ -62,20 +62,24 @@ def squashed_gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.
 
 
 def actor_log_prob(
-    actor: SquashedGaussianActor, observations: th.Tensor, noise: th.Tensor | None = None
+    actor: SquashedGaussianActor, observations: th.Tensor, noise: th.Tensor | None = None, n_samples: int = 1
 ) -> tuple[th.Tensor, th.Tensor]:
     """
     ``actor.action_log_prob(observations)`` with the fast sampler (gSDE actors keep SB3's path).
 
     :param actor: An SB3 SAC, TQC or CrossQ actor
     :param observations: Shape (batch, obs_dim)
-    :param noise: Standard normal draws of shape (batch, action_dim), drawn beforehand (a compiled step takes
-        them from outside its graph to use the same random numbers as the eager one); None: drawn here
-    :return: Actions and log-probabilities of shape (batch, 1)
+    :param noise: Standard normal draws of shape (batch * n_samples, action_dim), drawn beforehand (a compiled step
+        takes them from outside its graph to use the same random numbers as the eager one); None: drawn here
+    :param n_samples: Actions per observation, consecutive rows of the result (the actor runs once per observation:
+        the same actions as ``observations.repeat_interleave(n_samples, 0)`` would give, at 1 / n_samples the cost)
+    :return: Actions and log-probabilities of shape (batch * n_samples, 1)
     """
     if actor.use_sde:
-        actions, log_prob = actor.action_log_prob(observations)
+        actions, log_prob = actor.action_log_prob(observations.repeat_interleave(n_samples, 0))
     else:
         mean, log_std, _ = actor.get_action_dist_params(observations)
+        if n_samples > 1:
+            mean, log_std = mean.repeat_interleave(n_samples, 0), log_std.repeat_interleave(n_samples, 0)
         actions, log_prob = sample_squashed_gaussian(mean, log_std, noise)
     return actions, log_prob.reshape(-1, 1)

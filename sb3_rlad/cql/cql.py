@@ -229,12 +229,8 @@ class CQL(OfflineSAC):
                 current_noise = next_noise = None
             else:
                 uniform_actions, current_noise, next_noise = noise
-            current_actions, current_log_prob = actor_log_prob(
-                self.actor, data.observations.repeat_interleave(n_actions, 0), current_noise
-            )
-            next_actions, next_log_prob = actor_log_prob(
-                self.actor, data.next_observations.repeat_interleave(n_actions, 0), next_noise
-            )
+            current_actions, current_log_prob = actor_log_prob(self.actor, data.observations, current_noise, n_actions)
+            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise, n_actions)
         actions = th.cat(
             [uniform_actions, current_actions.view(batch_size, n_actions, -1), next_actions.view(batch_size, n_actions, -1)],
             dim=1,
