@@ -284,6 +284,16 @@ def test_a_saved_fine_tuning_continues_exactly_where_it_stopped(tmp_path: Path) 
     assert loaded.replay_buffer.online_size == 30
 
 
+def test_the_online_transitions_file_holds_the_added_rows_only(tmp_path: Path) -> None:
+    buffer = MixedReplayBuffer(bandit_dataset(noise=0.1, n=20), buffer_size=100_000)
+    for _ in range(10):
+        buffer.add(**_transition(1, reward=1.0, done=False, truncated=False))
+    buffer.save(tmp_path / "online.pt")
+    # 10 rows of 7 floats, not the 100,000 preallocated ones (2.8 MB)
+    assert (tmp_path / "online.pt").stat().st_size < 10_000
+    assert MixedReplayBuffer.load(tmp_path / "online.pt", buffer.dataset).online_size == 10
+
+
 def test_the_detector_refits_on_the_dataset_and_the_online_transitions(tmp_path: Path) -> None:
     model = _rlad()
     model.learn(10)

@@ -141,7 +141,8 @@ class MixedReplayBuffer(ReplayBuffer):
         state = {
             "format": FILE_FORMAT,
             "dataset_name": self.dataset.dataset_name,
-            "transitions": self._online[: self.online_size].cpu(),
+            # A copy: a slice would save the whole preallocated buffer (torch.save writes a view's storage)
+            "transitions": self._online[: self.online_size].to("cpu", copy=True),
             "buffer_size": self.buffer_size,
             "pos": self.pos,
             "full": self.full,
