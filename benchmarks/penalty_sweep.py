@@ -48,6 +48,11 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
         "rlad_sac",
         [*DENSITY, "actor_penalty:3", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
     ),
+    # hopper-medium-expert's two behaviours are within 8% of each other in discounted return at gamma = 0.99
+    "sac_actor1_ent0.05_normalized_gamma0.995": (
+        "rlad_sac",
+        [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED, "gamma:0.995"],
+    ),
     "sac_actor0.1_floor0_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "actor_penalty_floor:0", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
