@@ -261,3 +261,19 @@ def test_data_log_prob_is_sb3s_log_prob(bandit: OfflineReplayBuffer) -> None:
     mean, log_std, _ = model.actor.get_action_dist_params(observations)
     expected = model.actor.action_dist.proba_distribution(mean, log_std).log_prob(actions).reshape(-1, 1)
     assert th.equal(data_log_prob(model.actor, observations, actions), expected)
+
+
+def test_the_sampled_actions_run_the_actor_once_per_observation(bandit: OfflineReplayBuffer) -> None:
+    """The policy's 2 x cql_n_actions samples per state come from one actor forward pass of the batch's rows."""
+    model = make(CQL, bandit)
+    model.set_logger(configure(None, []))
+    rows_seen = []
+    dist_params = model.actor.get_action_dist_params
+
+    def recording(observations: th.Tensor) -> Any:
+        rows_seen.append(len(observations))
+        return dist_params(observations)
+
+    model.actor.get_action_dist_params = recording
+    model.train(1, batch_size=64)
+    assert rows_seen and max(rows_seen) == 64, rows_seen
