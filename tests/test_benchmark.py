@@ -15,7 +15,7 @@ import yaml
 
 from sb3_rlad import benchmark
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
-from sb3_rlad.zoo.aggregate import summary_table
+from sb3_rlad.zoo.aggregate import summary_table, training_minutes
 from sb3_rlad.zoo.backends import Display, Evaluated, Event
 from sb3_rlad.zoo.runs import PARTIAL_SUFFIX, find_run, list_runs, run_lock
 
@@ -116,6 +116,19 @@ def test_the_average_row_covers_only_seeds_that_ran_every_dataset() -> None:
     assert ("b", "average", "last") not in summary.index and ("b", "x", "best") in summary.index
 
 
+def test_the_training_time_of_a_resumed_run_adds_its_segments(tmp_path: Path) -> None:
+    """SB3's elapsed time restarts at every learn() call, so the last value alone undercounts a resumed run."""
+    progress = pd.DataFrame(
+        {  # 600 s to step 2000, stopped; resumed from a checkpoint: 90 s more; the NaN rows are evaluation dumps
+            "time/total_timesteps": [1000, 1000, 2000, 2000, 1000, 2000, 3000],
+            "time/time_elapsed": [290.0, np.nan, 600.0, np.nan, 30.0, 60.0, 90.0],
+        }
+    )
+    progress.to_csv(tmp_path / "progress.csv", index=False)
+    assert training_minutes(tmp_path) == pytest.approx((600 + 90) / 60)
+    assert np.isnan(training_minutes(tmp_path / "missing"))
+
+
 def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     logs = tmp_path / "logs"
     summary = benchmark.main(bench_args(confs, logs))
@@ -133,6 +146,7 @@ def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: 
         progress = pd.read_csv(logs / run.folder / "progress.csv")  # relative to the grid's log folder
         assert run.final_mean_q == pytest.approx(progress["train/mean_q"].dropna().iloc[-1])
         assert run.final_ent_coef == pytest.approx(progress["train/ent_coef"].dropna().iloc[-1])
+        assert run.train_minutes == pytest.approx(progress["time/time_elapsed"].max() / 60)  # one segment each
     assert f"| {runs['final_mean_q'][runs['algo'] == 'sac'].mean():.4g} |" in (output / "diagnostics.md").read_text()
 
     capsys.readouterr()

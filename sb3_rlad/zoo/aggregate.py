@@ -6,7 +6,7 @@ curve), ``last`` (the final evaluation) and ``best`` (the best evaluation); then
 seeds (``np.std``, ddof=0, as CORL), per dataset and averaged over datasets (each seed's average over
 the datasets, then mean +- std of those averages). From each run's ``progress.csv``, the training
 diagnostics that say whether a score stands on a sound critic: the last logged mean Q and entropy
-coefficient, and their curves.
+coefficient, and their curves; and what the run cost: its wall-clock training time.
 """
 
 from collections.abc import Sequence
@@ -23,6 +23,7 @@ AVERAGE = "average"
 METRICS = ("last", "best")
 # Training diagnostics read from progress.csv: the column, and its name in the tables
 DIAGNOSTICS = {"train/mean_q": "final_mean_q", "train/ent_coef": "final_ent_coef"}
+ELAPSED = "time/time_elapsed"
 
 
 def learning_curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -34,26 +35,49 @@ def learning_curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
         return evaluations["timesteps"], evaluations["normalized_scores"].mean(axis=1)
 
 
+def read_progress(folder: Path) -> pd.DataFrame:
+    """
+    :param folder: A run folder
+    :return: Its ``progress.csv`` (empty without one)
+    """
+    path = folder / "progress.csv"
+    if not path.is_file() or path.stat().st_size == 0:
+        return pd.DataFrame()
+    return pd.read_csv(path)
+
+
 def training_curves(folder: Path) -> pd.DataFrame:
     """
     :param folder: A run folder
     :return: The logged training diagnostics (:data:`DIAGNOSTICS`) by gradient step, one row per logger dump
         (empty without a ``progress.csv``)
     """
-    path = folder / "progress.csv"
-    if not path.is_file() or path.stat().st_size == 0:
-        return pd.DataFrame(columns=["step", *DIAGNOSTICS])
-    progress = pd.read_csv(path)
+    progress = read_progress(folder)
     columns = [column for column in DIAGNOSTICS if column in progress]
     curves = progress.dropna(subset=columns, how="all") if columns else progress.iloc[:0]
     return curves.reindex(columns=["time/total_timesteps", *DIAGNOSTICS]).rename(columns={"time/total_timesteps": "step"})
 
 
+def training_minutes(folder: Path) -> float:
+    """
+    :param folder: A run folder
+    :return: The wall-clock minutes its ``learn()`` calls took, evaluations included, summed over the segments of a
+        resumed run (SB3's ``time/time_elapsed`` restarts at every call); NaN where none was logged
+    """
+    progress = read_progress(folder)
+    elapsed = progress[ELAPSED].dropna().to_numpy() if ELAPSED in progress else np.empty(0)
+    if len(elapsed) == 0:
+        return np.nan
+    segment_ends = np.append(elapsed[1:] < elapsed[:-1], True)
+    return float(elapsed[segment_ends].sum()) / 60
+
+
 def run_table(runs: Sequence[tuple[str, str, int, Path]]) -> pd.DataFrame:
     """
     :param runs: ``(algo, dataset, seed, folder)`` of the finished runs
-    :return: One row per run: algo, dataset, seed, folder, last, best, n_evaluations, and the last logged value of
-        each training diagnostic (NaN where the algorithm logs none, e.g. the entropy coefficient of TD3)
+    :return: One row per run: algo, dataset, seed, folder, last, best, n_evaluations, the last logged value of
+        each training diagnostic (NaN where the algorithm logs none, e.g. the entropy coefficient of TD3) and
+        ``train_minutes`` (:func:`training_minutes`)
     """
     rows = []
     for algo, dataset, seed, folder in runs:
@@ -62,8 +86,10 @@ def run_table(runs: Sequence[tuple[str, str, int, Path]]) -> pd.DataFrame:
         final = {name: curves[column].dropna().iloc[-1] if curves[column].notna().any() else np.nan
                  for column, name in DIAGNOSTICS.items()}  # fmt: skip
         rows.append({"algo": algo, "dataset": dataset, "seed": seed, "folder": str(folder), "last": scores[-1],
-                     "best": scores.max(), "n_evaluations": len(scores), **final})  # fmt: skip
-    return pd.DataFrame(rows, columns=["algo", "dataset", "seed", "folder", *METRICS, "n_evaluations", *DIAGNOSTICS.values()])
+                     "best": scores.max(), "n_evaluations": len(scores), **final,
+                     "train_minutes": training_minutes(folder)})  # fmt: skip
+    columns = ["algo", "dataset", "seed", "folder", *METRICS, "n_evaluations", *DIAGNOSTICS.values(), "train_minutes"]
+    return pd.DataFrame(rows, columns=columns)
 
 
 def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
@@ -90,12 +116,15 @@ def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
 def diagnostics_table(runs: pd.DataFrame) -> str:
     """
     :param runs: Output of :func:`run_table`
-    :return: A markdown table of the final mean Q and entropy coefficient (mean over seeds) per algo and dataset
+    :return: A markdown table of the final mean Q, entropy coefficient and training minutes (means over seeds) per
+        algo and dataset
     """
-    means = runs.groupby(["algo", "dataset"], sort=False)[list(DIAGNOSTICS.values())].mean()
-    lines = ["| algo | dataset | final mean Q | final ent_coef |", "|---|---|---|---|"]
+    means = runs.groupby(["algo", "dataset"], sort=False)[[*DIAGNOSTICS.values(), "train_minutes"]].mean()
+    lines = ["| algo | dataset | final mean Q | final ent_coef | minutes a run |", "|---|---|---|---|---|"]
     for (algo, dataset), row in means.iterrows():
-        lines.append(f"| {algo} | {dataset} | {row['final_mean_q']:.4g} | {row['final_ent_coef']:.3g} |")
+        lines.append(
+            f"| {algo} | {dataset} | {row['final_mean_q']:.4g} | {row['final_ent_coef']:.3g} | {row['train_minutes']:.0f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
