@@ -15,7 +15,7 @@ import yaml
 
 from sb3_rlad import benchmark
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
-from sb3_rlad.zoo.aggregate import summary_table, training_minutes
+from sb3_rlad.zoo.aggregate import read_progress, summary_table, training_minutes
 from sb3_rlad.zoo.backends import Display, Evaluated, Event
 from sb3_rlad.zoo.runs import PARTIAL_SUFFIX, find_run, list_runs, run_lock
 
@@ -125,8 +125,8 @@ def test_the_training_time_of_a_resumed_run_adds_its_segments(tmp_path: Path) ->
         }
     )
     progress.to_csv(tmp_path / "progress.csv", index=False)
-    assert training_minutes(tmp_path) == pytest.approx((600 + 90) / 60)
-    assert np.isnan(training_minutes(tmp_path / "missing"))
+    assert training_minutes(read_progress(tmp_path)) == pytest.approx((600 + 90) / 60)
+    assert np.isnan(training_minutes(read_progress(tmp_path / "missing")))
 
 
 def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

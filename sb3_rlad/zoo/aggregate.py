@@ -46,25 +46,23 @@ def read_progress(folder: Path) -> pd.DataFrame:
     return pd.read_csv(path)
 
 
-def training_curves(folder: Path) -> pd.DataFrame:
+def training_curves(progress: pd.DataFrame) -> pd.DataFrame:
     """
-    :param folder: A run folder
+    :param progress: A run's ``progress.csv`` (:func:`read_progress`)
     :return: The logged training diagnostics (:data:`DIAGNOSTICS`) by gradient step, one row per logger dump
-        (empty without a ``progress.csv``)
+        (empty for a run without a ``progress.csv``)
     """
-    progress = read_progress(folder)
     columns = [column for column in DIAGNOSTICS if column in progress]
     curves = progress.dropna(subset=columns, how="all") if columns else progress.iloc[:0]
     return curves.reindex(columns=["time/total_timesteps", *DIAGNOSTICS]).rename(columns={"time/total_timesteps": "step"})
 
 
-def training_minutes(folder: Path) -> float:
+def training_minutes(progress: pd.DataFrame) -> float:
     """
-    :param folder: A run folder
+    :param progress: A run's ``progress.csv`` (:func:`read_progress`)
     :return: The wall-clock minutes its ``learn()`` calls took, evaluations included, summed over the segments of a
         resumed run (SB3's ``time/time_elapsed`` restarts at every call); NaN where none was logged
     """
-    progress = read_progress(folder)
     elapsed = progress[ELAPSED].dropna().to_numpy() if ELAPSED in progress else np.empty(0)
     if len(elapsed) == 0:
         return np.nan
@@ -82,12 +80,13 @@ def run_table(runs: Sequence[tuple[str, str, int, Path]]) -> pd.DataFrame:
     rows = []
     for algo, dataset, seed, folder in runs:
         _, scores = learning_curve(folder)
-        curves = training_curves(folder)
+        progress = read_progress(folder)
+        curves = training_curves(progress)
         final = {name: curves[column].dropna().iloc[-1] if curves[column].notna().any() else np.nan
                  for column, name in DIAGNOSTICS.items()}  # fmt: skip
         rows.append({"algo": algo, "dataset": dataset, "seed": seed, "folder": str(folder), "last": scores[-1],
                      "best": scores.max(), "n_evaluations": len(scores), **final,
-                     "train_minutes": training_minutes(folder)})  # fmt: skip
+                     "train_minutes": training_minutes(progress)})  # fmt: skip
     columns = ["algo", "dataset", "seed", "folder", *METRICS, "n_evaluations", *DIAGNOSTICS.values(), "train_minutes"]
     return pd.DataFrame(rows, columns=columns)
 
@@ -181,7 +180,7 @@ def plot_diagnostics(runs: pd.DataFrame, path: Path) -> None:
     colours = {algo: f"C{index}" for index, algo in enumerate(dict.fromkeys(runs["algo"]))}
     for column, dataset in enumerate(datasets):
         for row in runs[runs["dataset"] == dataset].itertuples():
-            curves = training_curves(Path(row.folder))
+            curves = training_curves(read_progress(Path(row.folder)))
             for axis, name in zip(axes[:, column], DIAGNOSTICS, strict=True):
                 axis.plot(curves["step"], curves[name], color=colours[row.algo], alpha=0.7, linewidth=1,
                           label=f"{row.algo}" if row.seed == runs["seed"].min() else None)  # fmt: skip
