@@ -53,6 +53,23 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
         "rlad_sac",
         [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED, "gamma:0.995"],
     ),
+    # A min over ten critics (SAC-N's pessimism) where the data covers states thinly
+    "sac_actor1_ent0.05_normalized_critics10": (
+        "rlad_sac",
+        [
+            *DENSITY,
+            "actor_penalty:1",
+            "target_penalty:0",
+            "ent_coef:0.05",
+            NORMALIZED,
+            "policy_kwargs:dict(net_arch=[256, 256], n_critics=10)",
+        ],
+    ),
+    # Four times the batch: a steadier actor gradient between evaluations
+    "sac_actor1_ent0.05_normalized_batch1024": (
+        "rlad_sac",
+        [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED, "batch_size:1024"],
+    ),
     "sac_actor0.1_floor0_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "actor_penalty_floor:0", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
