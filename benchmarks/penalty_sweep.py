@@ -28,6 +28,8 @@ RESULTS = Path(__file__).parent / "results" / "penalty_sweep"
 DENSITY = ["detector:action_density", "detector_kwargs:dict(atanh_actions=True)", "weight_fn:none"]
 # Observations standardized with the dataset's mean and std (TD3+BC's transform)
 NORMALIZED = "dataset_kwargs:dict(normalize_observations=True)"
+# The recommended setting of the hopper entries, which the settings below it vary one value at a time
+HOPPER_RECOMMENDED = [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED]
 SETTINGS: dict[str, tuple[str, list[str]]] = {
     "sac_actor0.1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05"]),
     "sac_actor0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.3", "target_penalty:0", "ent_coef:0.05"]),
@@ -40,36 +42,20 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.3", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
     ),
-    "sac_actor1_ent0.05_normalized": (
-        "rlad_sac",
-        [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
-    ),
+    "sac_actor1_ent0.05_normalized": ("rlad_sac", HOPPER_RECOMMENDED),
     "sac_actor3_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:3", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
     ),
     # hopper-medium-expert's two behaviours are within 8% of each other in discounted return at gamma = 0.99
-    "sac_actor1_ent0.05_normalized_gamma0.995": (
-        "rlad_sac",
-        [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED, "gamma:0.995"],
-    ),
+    "sac_actor1_ent0.05_normalized_gamma0.995": ("rlad_sac", [*HOPPER_RECOMMENDED, "gamma:0.995"]),
     # A min over ten critics (SAC-N's pessimism) where the data covers states thinly
     "sac_actor1_ent0.05_normalized_critics10": (
         "rlad_sac",
-        [
-            *DENSITY,
-            "actor_penalty:1",
-            "target_penalty:0",
-            "ent_coef:0.05",
-            NORMALIZED,
-            "policy_kwargs:dict(net_arch=[256, 256], n_critics=10)",
-        ],
+        [*HOPPER_RECOMMENDED, "policy_kwargs:dict(net_arch=[256, 256], n_critics=10)"],
     ),
     # Four times the batch: a steadier actor gradient between evaluations
-    "sac_actor1_ent0.05_normalized_batch1024": (
-        "rlad_sac",
-        [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED, "batch_size:1024"],
-    ),
+    "sac_actor1_ent0.05_normalized_batch1024": ("rlad_sac", [*HOPPER_RECOMMENDED, "batch_size:1024"]),
     "sac_actor0.1_floor0_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "actor_penalty_floor:0", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
