@@ -79,7 +79,7 @@ def run_grids(args: argparse.Namespace) -> pd.DataFrame:
         _, finished = benchmark.plan(benchmark.make_parser().parse_args(table_grid))
         if finished:
             table = run_table(finished)
-            benchmark.write_results(table, folder / "benchmark")  # the grid's own tables, over every seed run so far
+            benchmark.write_results(table, folder / "benchmark", folder)  # the grid's own tables, over every seed run so far
             runs.append(table.assign(algo=SCRATCH) if folder.name == "scratch" else table)
     return pd.concat(runs, ignore_index=True) if runs else pd.DataFrame()
 

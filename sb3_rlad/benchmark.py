@@ -4,14 +4,14 @@ Run a grid of offline runs (algorithms x datasets x seeds) and aggregate it into
 ``python -m sb3_rlad.benchmark --algos rlad_sac,sac --datasets paper-mujoco --seeds 0-4 -f logs/``
 
 Each run is ``python -m sb3_rlad.train`` with the D4RL protocol (evaluation every ``--eval-freq`` steps,
-``--eval-episodes`` deterministic episodes, ``zoo_configs/<algo>.yml``). A run already finished with
-the same hyperparameters and seed is skipped (checked again when its turn comes, so that a run another invocation
-finished meanwhile is not run twice, and one it is running is waited for); a crashed run is retried once (it
-resumes from its last checkpoint); ``--aggregate-only`` starts no run and makes the table of the finished ones. The normalized
-scores (last and best evaluation, mean +- std over seeds, per dataset and averaged) are written to
-``<log-folder>/benchmark/``: ``runs.csv``, ``summary.csv``, ``summary.md`` and ``learning_curves.png``, with the
-training diagnostics of every run (its last mean Q and entropy coefficient in ``diagnostics.md``, their curves in
-``diagnostics.png``).
+``--eval-episodes`` deterministic episodes, ``zoo_configs/<algo>.yml``). A run already finished with the same
+hyperparameters and seed is skipped (checked again when its turn comes, so that a run another invocation finished
+meanwhile is not run twice, and one it is running is waited for); a crashed run is retried once (it resumes from its
+last checkpoint); ``--aggregate-only`` starts no run and makes the table of the finished ones. The normalized scores
+(last and best evaluation, mean +- std over seeds, per dataset and averaged) are written to ``--output-folder``
+(default ``<log-folder>/benchmark/``): ``runs.csv``, ``summary.csv``, ``summary.md`` and ``learning_curves.png``,
+with the training diagnostics of every run (its last mean Q and entropy coefficient in ``diagnostics.md``, their
+curves in ``diagnostics.png``).
 
 ``--backend ray`` runs each run as a Ray task (one CPU; a share of a GPU when the cluster has one) on a
 local Ray of ``--max-workers`` CPUs, or on an existing cluster with ``--ray-address``; the output is the
@@ -130,6 +130,9 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ray-address", help="Address of an existing Ray cluster (default: a local Ray)")
     parser.add_argument("--max-workers", type=int, default=1, help="Runs at a time, or the local Ray's CPUs (default 1)")
     parser.add_argument("-f", "--log-folder", default="logs", help="Log folder")
+    parser.add_argument(
+        "-o", "--output-folder", help="Folder of the table, diagnostics and figures (default: <log-folder>/benchmark)"
+    )
     parser.add_argument("-conf", "--conf-file", help="YAML file for every algorithm, or a folder of <algo>.yml files")
     parser.add_argument("-params", "--hyperparams", nargs="+", default=[], help="key:value overrides for every run")
     parser.add_argument("--device", default="auto", help="PyTorch device of the runs")
@@ -237,19 +240,20 @@ def execute(args: argparse.Namespace, jobs: Sequence[Job], display: Display) -> 
     return run_local(jobs, args.max_workers, log_dir, display, finished_run)
 
 
-def write_results(runs: pd.DataFrame, folder: Path) -> pd.DataFrame:
+def write_results(runs: pd.DataFrame, folder: Path, log_folder: Path) -> pd.DataFrame:
     """
     Write ``runs.csv`` (each run's folder relative to the grid's log folder, so that the results move with it),
     ``summary.csv``, ``summary.md``, ``diagnostics.md``, ``learning_curves.png`` and ``diagnostics.png`` (the mean Q
     and entropy coefficient curves of every run).
 
     :param runs: Output of :func:`run_table`
-    :param folder: Output folder, in the grid's log folder
+    :param folder: Output folder
+    :param log_folder: The grid's log folder
     :return: The summary table
     """
     folder.mkdir(parents=True, exist_ok=True)
     summary = summary_table(runs)
-    relative = [os.path.relpath(run_folder, folder.parent) for run_folder in runs["folder"]]
+    relative = [os.path.relpath(run_folder, log_folder) for run_folder in runs["folder"]]
     write_text(folder / "runs.csv", runs.assign(folder=relative).to_csv(index=False))
     write_text(folder / "summary.csv", summary.to_csv(index=False))
     write_text(folder / "summary.md", markdown_table(summary))
@@ -304,8 +308,8 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
         say(f"FAILED: {outcome.job.name} (python -m sb3_rlad.train {' '.join(outcome.job.argv)})\n{outcome.error}")
     if not done:
         parser.exit(1, "No finished run to aggregate\n")
-    output = Path(args.log_folder) / "benchmark"
-    summary = write_results(run_table(done), output)
+    output = Path(args.output_folder or Path(args.log_folder) / "benchmark")
+    summary = write_results(run_table(done), output, Path(args.log_folder))
     say(f"\nNormalized scores (mean ± std over seeds), written to {output}:\n\n{markdown_table(summary)}")
     if failed:
         sys.exit(1)

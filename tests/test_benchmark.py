@@ -155,11 +155,16 @@ def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: 
     pd.testing.assert_frame_equal(again, summary)
     assert len(list_runs(logs / "sac", SLUG)) == 2
 
-    # A wider grid aggregated without running: the table of the finished runs, the missing seed left out
-    partial = benchmark.main([*bench_args(confs, logs), "--seeds", "0-2", "--aggregate-only"])
+    # A wider grid aggregated without running: the table of the finished runs, the missing seed left out; its files
+    # in a folder of their own, the grid's table left as it was
+    grid_table = (output / "summary.md").read_text()
+    own = logs.parent / "three_seeds"
+    partial = benchmark.main([*bench_args(confs, logs), "--seeds", "0-2", "--aggregate-only", "-o", str(own)])
     assert "6 runs: 4 finished, 2 left out (--aggregate-only)" in capsys.readouterr().out
     pd.testing.assert_frame_equal(partial, summary)
     assert len(list_runs(logs / "sac", SLUG)) == 2
+    assert (own / "summary.md").read_text() == grid_table and (own / "diagnostics.png").is_file()
+    pd.testing.assert_frame_equal(pd.read_csv(own / "runs.csv"), pd.read_csv(output / "runs.csv"))
 
     # Into a reader that goes after the first line (``| head -1``): the run still to do is done, the tables written
     (output / "summary.csv").unlink()
@@ -322,6 +327,13 @@ def test_the_score_script_rewrites_the_whole_grids_table_after_every_seed(monkey
         {"algos": "cql,sac", "seeds": "2", "datasets": "mini-d4rl/hopper/medium-v0", "table": False},
         grid,
     ]
+    # More seeds of some rows, then the table alone: CQL's row stays in it, the extra seeds join it, nothing runs
+    calls.clear()
+    scores.main(["--algos", "bc", "--seeds", "3", "--datasets", "mini-d4rl/hopper/medium-v0"])
+    assert calls[1] == {**grid, "seeds": "0,1,2,3"}
+    calls.clear()
+    scores.main(["--aggregate-only"])
+    assert calls == [grid]
 
 
 def test_the_finetune_script_tables_cover_the_default_datasets_and_seeds(monkeypatch: pytest.MonkeyPatch) -> None:
