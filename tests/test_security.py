@@ -19,6 +19,7 @@ from gymnasium.envs.registration import EnvSpec
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from stable_baselines3 import SAC
+from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_rlad import OfflineReplayBuffer, train
 from sb3_rlad.common.env_util import UnsafeEnvSpecError, registered_spec
@@ -191,6 +192,24 @@ def test_tampered_literals_are_refused(saved_model: Path, literals: dict[str, An
     _tamper(saved_model, _literal_objects={**stored, **literals})
     with pytest.raises(UnsafeModelFileError, match=message):
         OfflineSAC.load(saved_model, device="cpu")
+
+
+@pytest.mark.parametrize("linear", [[1e-3, 0.0, 1.0], ["os.system", 0.0, 1.0], [1e-3, float("nan"), 1.0]])
+def test_a_linear_learning_rate_is_rebuilt_from_literals_only(tmp_path: Path, linear: list[Any]) -> None:
+    schedule = LinearSchedule(1e-3, 0, 1)
+    model = OfflineSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=20), device="cpu", learning_rate=schedule,
+                       policy_kwargs=small_net(), seed=0)  # fmt: skip
+    model.save(tmp_path / "model.zip")
+    with zipfile.ZipFile(tmp_path / "model.zip") as archive:
+        stored = json.loads(archive.read("data"))["_literal_objects"]
+    assert stored["learning_rate"] == {"linear": [1e-3, 0, 1]}
+    _tamper(tmp_path / "model.zip", _literal_objects={**stored, "learning_rate": {"linear": linear}})
+    if linear == [1e-3, 0.0, 1.0]:
+        loaded = OfflineSAC.load(tmp_path / "model.zip", device="cpu")
+        assert isinstance(loaded.learning_rate, LinearSchedule) and loaded.lr_schedule(0.5) == pytest.approx(5e-4)
+        return
+    with pytest.raises(UnsafeModelFileError, match=r"neither a constant nor a literal linear one"):
+        OfflineSAC.load(tmp_path / "model.zip", device="cpu")
 
 
 def test_a_zip_without_literals_needs_trusted(tmp_path: Path) -> None:

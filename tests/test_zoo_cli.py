@@ -4,6 +4,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
@@ -11,6 +12,7 @@ from sb3_rlad import evaluate, train
 from sb3_rlad.common.overrides import ConfigError, parse_value
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.rlad import RLADMixin
+from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.zoo import experiment
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import ZOO_CONFIGS, resolve_hyperparams, save_yaml
@@ -180,6 +182,32 @@ def test_tensorboard_events_go_into_the_run_folder(conf: Path, tmp_path: Path) -
     pytest.importorskip("tensorboard")
     folder = train.main(train_args(conf, tmp_path, "-n", "100", "-tb"))
     assert list(folder.glob("events.out.tfevents*"))
+
+
+@pytest.mark.parametrize(
+    ("algo", "key", "value", "message"),
+    [
+        ("rlad_sac", "learning_rate", "lin_fast", r"'learning_rate' of rlad_sac must be a number or rl-zoo's linear"),
+        ("rlad_sac", "learning_rate", "lin_-3e-4", r"linear schedule 'lin_<positive initial value>'.*got 'lin_-3e-4'"),
+        ("rlad_sac", "learning_rate", "cos_3e-4", r"\(e.g. lin_3e-4\), got 'cos_3e-4'"),
+        ("cql", "actor_learning_rate", "lin_3e-5", r"'actor_learning_rate' of cql must be a number.*only learning_rate"),
+    ],
+)
+def test_learning_rate_strings_other_than_a_linear_schedule_are_refused(algo: str, key: str, value: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        resolve_hyperparams(algo, PENDULUM_DATASET_ID, overrides={key: value})
+
+
+def test_a_linear_learning_rate_decays_to_zero_over_the_run_and_loads_safely(conf: Path, tmp_path: Path) -> None:
+    """rl-zoo's ``lin_<initial value>``: the value at the first gradient step, 0 at the end of the run."""
+    folder = train.main(train_args(conf, tmp_path, "--log-interval", "100", "-params", "learning_rate:lin_1e-3"))
+    assert yaml.safe_load((folder / "config.yml").read_text())["learning_rate"] == "lin_1e-3"
+    rates = pd.read_csv(folder / "progress.csv")["train/learning_rate"].dropna().to_numpy()
+    # Logged at steps 100 and 200, each the rate of that step: 1e-3 x (1 - steps done before it / 200)
+    np.testing.assert_allclose(rates, [1e-3 * 101 / 200, 1e-3 * 1 / 200])
+    model = RLADSAC.load(folder / f"{SLUG}.zip", device="cpu")  # no pickle run
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.25) == pytest.approx(2.5e-4)
+    assert model.actor.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3 / 200)
 
 
 def test_cli_errors_are_clear(conf: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

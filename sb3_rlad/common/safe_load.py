@@ -23,7 +23,7 @@ from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
-from stable_baselines3.common.utils import FloatSchedule
+from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
 
 LITERALS_KEY = "_literal_objects"
 TRUSTED_ADVICE = "load(..., trusted=True) (on the command line: --trust-files) unpickles it; only for files you trust"
@@ -64,6 +64,9 @@ def literal_objects(model: BaseAlgorithm) -> dict[str, Any]:
     action_noise = getattr(model, "action_noise", None)
     if isinstance(action_noise, NormalActionNoise):
         literals["action_noise"] = {"mean": action_noise._mu.tolist(), "sigma": action_noise._sigma.tolist()}
+    if isinstance(model.learning_rate, LinearSchedule):
+        schedule = model.learning_rate
+        literals["learning_rate"] = {"linear": [schedule.start, schedule.end, schedule.end_fraction]}
     train_freq = getattr(model, "train_freq", None)
     if isinstance(train_freq, TrainFreq):
         literals["train_freq"] = [train_freq.frequency, train_freq.unit.value]
@@ -113,7 +116,8 @@ def safe_custom_objects(algorithm: type[BaseAlgorithm], path: Any) -> dict[str, 
         "observation_space": lambda: _box(name, literals, "observation_space"),
         "action_space": lambda: _box(name, literals, "action_space"),
         "policy_class": lambda: _policy_class(name, algorithm, literals),
-        "lr_schedule": lambda: _lr_schedule(name, data),
+        "learning_rate": lambda: _learning_rate(name, data, literals),
+        "lr_schedule": lambda: FloatSchedule(_learning_rate(name, data, literals)),
         "train_freq": lambda: _train_freq(name, literals),
         "action_noise": lambda: _action_noise(name, literals),
         "policy_kwargs": lambda: _policy_kwargs(name, literals),
@@ -201,11 +205,24 @@ def _policy_class(name: str, algorithm: type[BaseAlgorithm], literals: dict[str,
     return known[qualified]
 
 
-def _lr_schedule(name: str, data: dict[str, Any]) -> FloatSchedule:
+def _learning_rate(name: str, data: dict[str, Any], literals: dict[str, Any]) -> float | LinearSchedule:
+    """:return: The model's ``learning_rate``: a constant, or a linear schedule described in the literals"""
     learning_rate = data.get("learning_rate")
-    if not isinstance(learning_rate, int | float) or isinstance(learning_rate, bool):
-        raise UnsafeModelFileError(f"{name} holds a learning-rate schedule that is no constant: {TRUSTED_ADVICE}")
-    return FloatSchedule(float(learning_rate))
+    if isinstance(learning_rate, int | float) and not isinstance(learning_rate, bool):
+        return float(learning_rate)
+    literal = literals.get("learning_rate")
+    linear = literal.get("linear") if isinstance(literal, dict) else None
+    if not (
+        isinstance(linear, list)
+        and len(linear) == 3
+        and all(isinstance(value, int | float) and not isinstance(value, bool) for value in linear)
+        and np.isfinite(linear).all()
+    ):
+        raise UnsafeModelFileError(
+            f"{name} holds a learning-rate schedule that is neither a constant nor a literal linear one "
+            f"(start, end, end_fraction): {TRUSTED_ADVICE}"
+        )
+    return LinearSchedule(*map(float, linear))
 
 
 def _action_noise(name: str, literals: dict[str, Any]) -> NormalActionNoise:

@@ -7,7 +7,8 @@ An entry holds the algorithm's constructor arguments plus ``n_timesteps`` (gradi
 offline phase, 0 by default) and ``finetune_kwargs`` (the arguments of ``finetune()``; part of a run's
 hyperparameters only when it fine-tunes). String values such as rl-zoo's ``"dict(net_arch=[256, 256])"`` are
 parsed from Python literal syntax without ``eval``: literals, ``dict(key=literal, ...)`` and dotted
-names (``nn.ReLU``, kept as strings until the model is built) only.
+names (``nn.ReLU``, kept as strings until the model is built) only. ``learning_rate`` also takes rl-zoo's
+``"lin_<initial value>"``: that value decayed linearly to 0 over the run.
 """
 
 import copy
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from stable_baselines3.common.utils import LinearSchedule
 from torch import nn
 
 from sb3_rlad.common.files import write_text
@@ -49,6 +51,8 @@ INTERACTION_KEYS = (
     "use_sde_at_warmup",
     "stats_window_size",
 )
+# rl-zoo's schedule string of a learning rate: its initial value, decayed linearly to 0 over the run
+LINEAR_SCHEDULE_PREFIX = "lin_"
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "SiLU", "GELU", "Mish", "Sigmoid", "Softplus")
 _TORCH_PREFIXES = ("nn.", "th.nn.", "torch.nn.")
 
@@ -91,6 +95,36 @@ def _check_keys(algo: str, entry: dict[str, Any], defaults: dict[str, Any]) -> N
     unknown_transforms = set(entry.get("dataset_kwargs") or {}) - set(DATASET_KWARGS)
     if unknown_transforms:
         raise ConfigError(f"Unknown dataset_kwargs {sorted(unknown_transforms)} for {algo}; allowed: {list(DATASET_KWARGS)}")
+
+
+def linear_schedule(value: str) -> LinearSchedule | None:
+    """
+    :param value: A learning rate given as a string
+    :return: rl-zoo's ``"lin_<initial value>"`` as a schedule from that value to 0 over the run; None for any other
+        string or an initial value that is not a positive finite number
+    """
+    try:
+        initial = float(value.removeprefix(LINEAR_SCHEDULE_PREFIX)) if value.startswith(LINEAR_SCHEDULE_PREFIX) else None
+    except ValueError:
+        return None
+    return LinearSchedule(initial, 0.0, 1.0) if initial is not None and 0 < initial < float("inf") else None
+
+
+def _check_learning_rates(algo: str, entry: dict[str, Any]) -> None:
+    """Refuse a learning rate given as a string other than ``learning_rate``'s ``"lin_<positive number>"``."""
+    for key, value in entry.items():
+        if not (key.endswith("learning_rate") and isinstance(value, str)):
+            continue
+        if key != "learning_rate":
+            raise ConfigError(
+                f"Hyperparameter {key!r} of {algo} must be a number, got {value!r} "
+                f"(only learning_rate takes rl-zoo's '{LINEAR_SCHEDULE_PREFIX}<initial value>' schedule)"
+            )
+        if linear_schedule(value) is None:
+            raise ConfigError(
+                f"Hyperparameter 'learning_rate' of {algo} must be a number or rl-zoo's linear schedule "
+                f"'{LINEAR_SCHEDULE_PREFIX}<positive initial value>' (e.g. lin_3e-4), got {value!r}"
+            )
 
 
 def _parse_mappings(algo: str, entry: dict[str, Any]) -> dict[str, Any]:
@@ -147,6 +181,7 @@ def resolve_hyperparams(
     defaults = hyperparameter_defaults(ALGOS[algo])
     _check_keys(algo, entry, defaults)
     entry = _parse_mappings(algo, entry)
+    _check_learning_rates(algo, entry)
     missing = [name for name, default in defaults.items() if default is inspect.Parameter.empty and name not in entry]
     if missing:
         raise ConfigError(f"Hyperparameters {missing} of {algo} are required")
@@ -207,10 +242,13 @@ def _activation(name: str) -> type[nn.Module]:
 def model_kwargs(hyperparams: dict[str, Any]) -> dict[str, Any]:
     """
     :param hyperparams: Resolved hyperparameters (:func:`resolve_hyperparams`)
-    :return: The constructor arguments: without the run keys, ``activation_fn`` names turned into classes
+    :return: The constructor arguments: without the run keys, ``activation_fn`` names turned into classes and a
+        ``"lin_<initial value>"`` learning rate into its schedule
     """
     # A deep copy: SB3 writes into the policy_kwargs it is given.
     kwargs = copy.deepcopy({key: value for key, value in hyperparams.items() if key not in (*RUN_KEYS, "seed")})
+    if isinstance(kwargs.get("learning_rate"), str):
+        kwargs["learning_rate"] = linear_schedule(kwargs["learning_rate"])
     policy_kwargs = kwargs.get("policy_kwargs")
     if policy_kwargs and isinstance(policy_kwargs.get("activation_fn"), str):
         kwargs["policy_kwargs"] = {**policy_kwargs, "activation_fn": _activation(policy_kwargs["activation_fn"])}
