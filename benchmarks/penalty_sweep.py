@@ -67,6 +67,8 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     "sac_actor0.1_target0.1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.1", "target_penalty:0.1", "ent_coef:0.05"]),
     "sac_actor1_ent_auto": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:auto"]),
     "sac_actor1_target0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0.3", "ent_coef:0.05"]),
+    # CQL's own entropy tuning and observation standardization (its zoo default) kept; the penalty on top
+    "cql_actor0.1": ("rlad_cql", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "compile_update:True"]),
     "td3_actor0.03": ("rlad_td3", [*DENSITY, "actor_penalty:0.03", "target_penalty:0"]),
     "td3_actor0.1": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0"]),
     "td3_actor0.3": ("rlad_td3", [*DENSITY, "actor_penalty:0.3", "target_penalty:0"]),
