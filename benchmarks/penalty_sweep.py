@@ -69,6 +69,11 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     "sac_actor1_target0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0.3", "ent_coef:0.05"]),
     # CQL's own entropy tuning and observation standardization (its zoo default) kept; the penalty on top
     "cql_actor0.1": ("rlad_cql", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "compile_update:True"]),
+    # CQL's learned coefficient rose at its optimizer's largest rate with the penalty on: fixed as on SAC
+    "cql_actor0.1_ent0.05": (
+        "rlad_cql",
+        [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05", "compile_update:True"],
+    ),
     "td3_actor0.03": ("rlad_td3", [*DENSITY, "actor_penalty:0.03", "target_penalty:0"]),
     "td3_actor0.1": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0"]),
     "td3_actor0.3": ("rlad_td3", [*DENSITY, "actor_penalty:0.3", "target_penalty:0"]),
