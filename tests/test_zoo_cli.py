@@ -118,6 +118,21 @@ def test_zoo_configs_cover_the_paper_tasks(algo: str) -> None:
         assert mujoco["learning_rate"] == 3e-4 and mujoco["policy_kwargs"]["net_arch"] == [256, 256]
 
 
+RLAD_HOSTS = ("rlad_sac", "rlad_td3", "rlad_tqc", "rlad_crossq", "rlad_cql", "rlad_bear")
+
+
+@pytest.mark.parametrize("algo", RLAD_HOSTS)
+def test_every_rlad_host_defaults_to_the_score_as_an_actor_penalty(algo: str) -> None:
+    """The hosts' entries are the recommended form (a behaviour density's score as an actor penalty, no loss
+    weights); the paper's weights-only form is rlad_sac_paper's."""
+    for key in ("default", *PAPER_TASKS):
+        hyperparams = resolve_hyperparams(algo, key)
+        assert hyperparams["detector"] == "action_density" and hyperparams["detector_kwargs"] == {"atanh_actions": True}
+        assert hyperparams["weight_fn"] == "none" and hyperparams["actor_penalty"] > 0, key
+    paper = resolve_hyperparams("rlad_sac_paper", "default")
+    assert paper["weight_fn"] != "none" and paper["actor_penalty"] == paper["target_penalty"] == 0
+
+
 def test_the_recommended_setting_takes_the_stronger_penalty_on_hopper_only() -> None:
     """The hopper entries of rlad_sac share one setting, which differs from the default in the penalty alone."""
     default = resolve_hyperparams("rlad_sac", "default")

@@ -12,7 +12,7 @@
 #   100 evaluation samples, no entropy term (its temperature is fixed at 1e-20: ent_coef 0), gamma 0.99,
 #   tau 0.005. rail-berkeley/d4rl_evaluations (bear/examples/bear_hdf5_d4rl.py, rlkit/torch/sac/bear.py)
 #   uses the same values.
-# - RLAD: the paper's detector and weight map: Deep SVDD, 1/score capped at 1.
+# - RLAD: the score as an actor penalty (below).
 # - n_timesteps: the project's D4RL protocol (CORL: 1M gradient steps; d3rlpy's script runs 500k).
 # - Pendulum (the embedded random-policy dataset): untuned; 20000 steps and learning rate 1e-3 (actor and
 #   critic) as the other configs' entry (RL Zoo's Pendulum-v1 SAC), warm start 8% of the run as d3rlpy's 40k of 500k.
@@ -41,8 +41,15 @@ default: &rlad-bear-defaults
   lagrange_init: 1.0
   warmup_steps: 40000
   vae_kl_weight: 0.5
-  detector: deep_svdd
-  w_max: 1.0
+  # The recommended RLAD setting of SAC, carried over (not measured on this host: BEAR's actor follows the critic
+  # only after warmup_steps, beyond the benchmarks' 30,000-step budget): the detector's score as an actor penalty on
+  # the policy-improvement term, on a behaviour density of atanh(a), without loss weights. BEAR's own MMD constraint
+  # stays. The paper's weights-only form (Deep SVDD, 1/score capped at 1): -params detector:deep_svdd
+  # "detector_kwargs:dict()" weight_fn:inverse w_max:1.0 actor_penalty:0
+  detector: action_density
+  detector_kwargs: "dict(atanh_actions=True)"
+  weight_fn: 'none'
+  actor_penalty: 0.1
   policy_kwargs: "dict(net_arch=[256, 256], n_critics=2, vae_net_arch=[750, 750], n_eval_samples=100)"
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===

@@ -15,8 +15,7 @@
 # - Networks: 256x256 MLPs (CORL and the authors use three hidden layers of 256; the other algorithms here use two).
 # - Pendulum (the embedded random-policy dataset): 20000 steps and learning rates 1e-3 as sac.yml's entry
 #   (RL Zoo's tuned Pendulum-v1 values for SAC).
-# - RLAD: the weights w(s', a'~pi(s')) multiply the Bellman error and the actor loss;
-#   the conservative term is not weighted. Detector and weight map as rlad_sac.yml.
+# - RLAD: the recommended setting of rlad_sac.yml (below); the conservative term is never weighted or penalized.
 # Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset and in the
 # Adroit entries' Lagrange settings.
 
@@ -38,9 +37,16 @@ default: &rlad-cql-defaults
   policy_kwargs: "dict(net_arch=[256, 256])"
   dataset_kwargs:
     normalize_observations: true
-  # The paper's detector and weight map: Deep SVDD, 1/score capped at 1
-  detector: deep_svdd
-  w_max: 1.0
+  # The recommended RLAD setting (benchmarks/penalty_sweep.py --settings cql_actor0.1_ent0.05; docs: the RLADCQL
+  # page): the detector's score as an actor penalty, on a behaviour density of atanh(a), without loss weights, and a
+  # fixed entropy coefficient (CQL's learned one falls without the penalty and rises at its optimizer's largest rate
+  # with it). The paper's weights-only form: -params detector:deep_svdd "detector_kwargs:dict()" weight_fn:inverse
+  # w_max:1.0 actor_penalty:0 ent_coef:auto
+  detector: action_density
+  detector_kwargs: "dict(atanh_actions=True)"
+  weight_fn: 'none'
+  actor_penalty: 0.1
+  ent_coef: 0.05
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.
