@@ -56,6 +56,12 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     ),
     # Four times the batch: a steadier actor gradient between evaluations
     "sac_actor1_ent0.05_normalized_batch1024": ("rlad_sac", [*HOPPER_RECOMMENDED, "batch_size:1024"]),
+    # rl-zoo's linear learning-rate decay to 0 over the run: calmer late updates where the last score swings
+    "sac_actor1_ent0.05_normalized_lin": ("rlad_sac", [*HOPPER_RECOMMENDED, "learning_rate:lin_3e-4"]),
+    "sac_actor0.1_ent0.05_normalized_lin": (
+        "rlad_sac",
+        [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05", NORMALIZED, "learning_rate:lin_3e-4"],
+    ),
     "sac_actor0.1_floor0_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "actor_penalty_floor:0", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
