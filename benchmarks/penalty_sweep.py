@@ -30,14 +30,15 @@ DENSITY = ["detector:action_density", "detector_kwargs:dict(atanh_actions=True)"
 NORMALIZED = "dataset_kwargs:dict(normalize_observations=True)"
 # The recommended setting of the hopper entries, which the settings below it vary one value at a time
 HOPPER_RECOMMENDED = [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED]
+# The recommended setting of the other entries
+RECOMMENDED = [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05", NORMALIZED]
+# The penalty on CQL, which keeps its own observation standardization (its zoo default)
+CQL_PENALTY = [*DENSITY, "actor_penalty:0.1", "target_penalty:0"]
 SETTINGS: dict[str, tuple[str, list[str]]] = {
     "sac_actor0.1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05"]),
     "sac_actor0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.3", "target_penalty:0", "ent_coef:0.05"]),
     "sac_actor1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05"]),
-    "sac_actor0.1_ent0.05_normalized": (
-        "rlad_sac",
-        [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
-    ),
+    "sac_actor0.1_ent0.05_normalized": ("rlad_sac", RECOMMENDED),
     "sac_actor0.3_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.3", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
@@ -58,10 +59,7 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     "sac_actor1_ent0.05_normalized_batch1024": ("rlad_sac", [*HOPPER_RECOMMENDED, "batch_size:1024"]),
     # rl-zoo's linear learning-rate decay to 0 over the run: calmer late updates where the last score swings
     "sac_actor1_ent0.05_normalized_lin": ("rlad_sac", [*HOPPER_RECOMMENDED, "learning_rate:lin_3e-4"]),
-    "sac_actor0.1_ent0.05_normalized_lin": (
-        "rlad_sac",
-        [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05", NORMALIZED, "learning_rate:lin_3e-4"],
-    ),
+    "sac_actor0.1_ent0.05_normalized_lin": ("rlad_sac", [*RECOMMENDED, "learning_rate:lin_3e-4"]),
     "sac_actor0.1_floor0_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "actor_penalty_floor:0", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
@@ -73,13 +71,10 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     "sac_actor0.1_target0.1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.1", "target_penalty:0.1", "ent_coef:0.05"]),
     "sac_actor1_ent_auto": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:auto"]),
     "sac_actor1_target0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0.3", "ent_coef:0.05"]),
-    # CQL's own entropy tuning and observation standardization (its zoo default) kept; the penalty on top
-    "cql_actor0.1": ("rlad_cql", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "compile_update:True"]),
+    # CQL's own entropy tuning kept
+    "cql_actor0.1": ("rlad_cql", [*CQL_PENALTY, "compile_update:True"]),
     # CQL's learned coefficient rose at its optimizer's largest rate with the penalty on: fixed as on SAC
-    "cql_actor0.1_ent0.05": (
-        "rlad_cql",
-        [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05", "compile_update:True"],
-    ),
+    "cql_actor0.1_ent0.05": ("rlad_cql", [*CQL_PENALTY, "ent_coef:0.05", "compile_update:True"]),
     "td3_actor0.03": ("rlad_td3", [*DENSITY, "actor_penalty:0.03", "target_penalty:0"]),
     "td3_actor0.1": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0"]),
     "td3_actor0.3": ("rlad_td3", [*DENSITY, "actor_penalty:0.3", "target_penalty:0"]),

@@ -194,20 +194,26 @@ def test_tampered_literals_are_refused(saved_model: Path, literals: dict[str, An
         OfflineSAC.load(saved_model, device="cpu")
 
 
-@pytest.mark.parametrize("linear", [[1e-3, 0.0, 1.0], ["os.system", 0.0, 1.0], [1e-3, float("nan"), 1.0]])
-def test_a_linear_learning_rate_is_rebuilt_from_literals_only(tmp_path: Path, linear: list[Any]) -> None:
+def _save_with_linear_learning_rate(path: Path) -> dict[str, Any]:
+    """Save a model with a linear learning-rate schedule to ``path``; :return: its literals"""
     schedule = LinearSchedule(1e-3, 0, 1)
     model = OfflineSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=20), device="cpu", learning_rate=schedule,
                        policy_kwargs=small_net(), seed=0)  # fmt: skip
-    model.save(tmp_path / "model.zip")
-    with zipfile.ZipFile(tmp_path / "model.zip") as archive:
-        stored = json.loads(archive.read("data"))["_literal_objects"]
-    assert stored["learning_rate"] == {"linear": [1e-3, 0, 1]}
+    model.save(path)
+    with zipfile.ZipFile(path) as archive:
+        return json.loads(archive.read("data"))["_literal_objects"]
+
+
+def test_a_linear_learning_rate_is_rebuilt_from_literals(tmp_path: Path) -> None:
+    assert _save_with_linear_learning_rate(tmp_path / "model.zip")["learning_rate"] == {"linear": [1e-3, 0, 1]}
+    loaded = OfflineSAC.load(tmp_path / "model.zip", device="cpu")
+    assert isinstance(loaded.learning_rate, LinearSchedule) and loaded.lr_schedule(0.5) == pytest.approx(5e-4)
+
+
+@pytest.mark.parametrize("linear", [["os.system", 0.0, 1.0], [1e-3, float("nan"), 1.0]])
+def test_a_tampered_linear_learning_rate_is_refused(tmp_path: Path, linear: list[Any]) -> None:
+    stored = _save_with_linear_learning_rate(tmp_path / "model.zip")
     _tamper(tmp_path / "model.zip", _literal_objects={**stored, "learning_rate": {"linear": linear}})
-    if linear == [1e-3, 0.0, 1.0]:
-        loaded = OfflineSAC.load(tmp_path / "model.zip", device="cpu")
-        assert isinstance(loaded.learning_rate, LinearSchedule) and loaded.lr_schedule(0.5) == pytest.approx(5e-4)
-        return
     with pytest.raises(UnsafeModelFileError, match=r"neither a constant nor a literal linear one"):
         OfflineSAC.load(tmp_path / "model.zip", device="cpu")
 

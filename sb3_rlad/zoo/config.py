@@ -103,11 +103,13 @@ def linear_schedule(value: str) -> LinearSchedule | None:
     :return: rl-zoo's ``"lin_<initial value>"`` as a schedule from that value to 0 over the run; None for any other
         string or an initial value that is not a positive finite number
     """
+    if not value.startswith(LINEAR_SCHEDULE_PREFIX):
+        return None
     try:
-        initial = float(value.removeprefix(LINEAR_SCHEDULE_PREFIX)) if value.startswith(LINEAR_SCHEDULE_PREFIX) else None
+        initial = float(value.removeprefix(LINEAR_SCHEDULE_PREFIX))
     except ValueError:
         return None
-    return LinearSchedule(initial, 0.0, 1.0) if initial is not None and 0 < initial < float("inf") else None
+    return LinearSchedule(initial, 0.0, 1.0) if 0 < initial < float("inf") else None
 
 
 def _check_learning_rates(algo: str, entry: dict[str, Any]) -> None:
