@@ -28,6 +28,8 @@ RESULTS = Path(__file__).parent / "results" / "penalty_sweep"
 DENSITY = ["detector:action_density", "detector_kwargs:dict(atanh_actions=True)", "weight_fn:none"]
 # Observations standardized with the dataset's mean and std (TD3+BC's transform)
 NORMALIZED = "dataset_kwargs:dict(normalize_observations=True)"
+# ActionDensity with one component in place of its mixture
+UNIMODAL = "detector_kwargs:dict(atanh_actions=True, n_components=1)"
 # The recommended setting of the hopper entries, which the settings below it vary one value at a time
 HOPPER_RECOMMENDED = [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.05", NORMALIZED]
 # The recommended setting of the other entries
@@ -60,6 +62,9 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     # rl-zoo's linear learning-rate decay to 0 over the run: calmer late updates where the last score swings
     "sac_actor1_ent0.05_normalized_lin": ("rlad_sac", [*HOPPER_RECOMMENDED, "learning_rate:lin_3e-4"]),
     "sac_actor0.1_ent0.05_normalized_lin": ("rlad_sac", [*RECOMMENDED, "learning_rate:lin_3e-4"]),
+    # A single-Gaussian behaviour density, whose mode is the data's mean action (what BC fits), in place of the mixture
+    "sac_actor1_ent0.05_normalized_unimodal": ("rlad_sac", [*HOPPER_RECOMMENDED, UNIMODAL]),
+    "sac_actor0.1_ent0.05_normalized_unimodal": ("rlad_sac", [*RECOMMENDED, UNIMODAL]),
     "sac_actor0.1_floor0_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "actor_penalty_floor:0", "target_penalty:0", "ent_coef:0.05", NORMALIZED],
