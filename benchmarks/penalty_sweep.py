@@ -65,6 +65,9 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     # A single-Gaussian behaviour density, whose mode is the data's mean action (what BC fits), in place of the mixture
     "sac_actor1_ent0.05_normalized_unimodal": ("rlad_sac", [*HOPPER_RECOMMENDED, UNIMODAL]),
     "sac_actor0.1_ent0.05_normalized_unimodal": ("rlad_sac", [*RECOMMENDED, UNIMODAL]),
+    # The density of the best half of the episodes by return: the pull towards the better behaviour of a mixture
+    "sac_actor1_ent0.05_normalized_best0.5": ("rlad_sac", [*HOPPER_RECOMMENDED, "detector_best_episodes:0.5"]),
+    "sac_actor0.1_ent0.05_normalized_best0.5": ("rlad_sac", [*RECOMMENDED, "detector_best_episodes:0.5"]),
     "sac_actor0.1_floor0_ent0.05_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "actor_penalty_floor:0", "target_penalty:0", "ent_coef:0.05", NORMALIZED],

@@ -408,3 +408,20 @@ def test_actions_are_stored_as_sb3_scales_them() -> None:
     policy_scaled = SAC("MlpPolicy", "Pendulum-v1", device="cpu").policy.scale_action(raw_actions)
     np.testing.assert_allclose(buffer.actions.numpy(), policy_scaled, atol=1e-6)
     np.testing.assert_allclose(buffer.stats.action_max, raw_actions.max(axis=0), rtol=1e-6)
+
+
+def test_best_episodes_are_the_rows_of_the_highest_raw_returns() -> None:
+    """Episodes of 2, 3 and 1 transitions with returns 3, 1 and 5, ranked on the rewards before their scaling."""
+    ends = np.array([False, True, False, False, True, True])
+    buffer = OfflineReplayBuffer.from_arrays(
+        observations=np.zeros((6, 3)), next_observations=np.zeros((6, 3)), actions=np.zeros((6, 1)),
+        rewards=np.array([1.0, 2.0, 0.0, 0.0, 1.0, 5.0]), terminations=ends, truncations=np.zeros(6, bool),
+        observation_space=PENDULUM_OBS, action_space=PENDULUM_ACTIONS, device="cpu", reward_scale=-1.0,
+    )  # fmt: skip
+    assert buffer.best_episodes(1 / 3).tolist() == [5]
+    assert buffer.best_episodes(0.1).tolist() == [5]  # at least one episode
+    assert buffer.best_episodes(2 / 3).tolist() == [0, 1, 5]
+    assert buffer.best_episodes(1.0).tolist() == list(range(6))
+    for fraction in (0.0, 1.5, float("nan")):
+        with pytest.raises(ValueError, match=r"best episodes must be in \(0, 1\]"):
+            buffer.best_episodes(fraction)

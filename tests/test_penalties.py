@@ -17,7 +17,7 @@ from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.rlad_td3 import RLADTD3
 from sb3_rlad.rlad_tqc import RLADTQC
 
-from helpers import BEHAVIOUR, Bandit, bandit_dataset, make, policy_error
+from helpers import BEHAVIOUR, BEST, Bandit, bandit_dataset, make, policy_error
 
 HOSTS = [RLADSAC, RLADTD3, RLADTQC, RLADCrossQ, RLADBEAR, RLADCQL]
 SMALL_DENSITY: dict[str, Any] = {"hidden_sizes": (32,), "n_components": 2}
@@ -175,6 +175,8 @@ def test_compiled_update_with_penalties_is_the_eager_update(
         ({"detector": "pyod", "actor_penalty": 1.0}, r"PyODDetector has no differentiable score"),
         ({"actor_penalty": 1.0, "actor_penalty_floor": float("inf")}, r"actor_penalty_floor must be a finite number or None"),
         ({"actor_penalty_floor": 0.0}, r"actor_penalty_floor=0.0 bounds the actor penalty, which is off: set actor_pen"),
+        ({"detector_best_episodes": 0.0}, r"detector_best_episodes must be in \(0, 1\] \(1: every episode\), got 0.0"),
+        ({"detector_best_episodes": float("nan")}, r"detector_best_episodes must be in \(0, 1\] \(1: every episode\), got na"),
     ],
 )
 def test_bad_penalty_settings_are_refused(kwargs: dict[str, Any], message: str, dataset: OfflineReplayBuffer) -> None:
@@ -190,6 +192,34 @@ def test_a_fitted_detector_without_gradient_is_refused_for_the_actor_penalty(
         make(RLADSAC, dataset, detector=density, actor_penalty=1.0)
     # The target penalty needs no gradient
     assert make(RLADSAC, dataset, detector=density, target_penalty=1.0).detector is not None
+
+
+def test_the_detector_of_the_best_episodes_prefers_their_actions() -> None:
+    """Half of the bandit's actions are the reward's best: a density of the best half of the episodes (here single
+    transitions) ranks them as more typical than the behaviour's, where a density of all the pairs cannot tell."""
+    dataset = bandit_dataset(noise=0.1, n=2000, good_fraction=0.5)
+    fit = {"detector": "action_density", "detector_kwargs": SMALL_DENSITY, "detector_fit_kwargs": {"epochs": 30}}
+    best = make(RLADSAC, dataset, detector_best_episodes=0.5, **fit)
+    every = make(RLADSAC, dataset, **fit)
+    observations = np.random.default_rng(2).uniform(-1, 1, (500, 2)).astype(np.float32)
+    best_actions, behaviour_actions = observations @ BEST, observations @ BEHAVIOUR
+
+    def preference(detector: BaseDetector) -> float:
+        return float((detector.score(observations, behaviour_actions) - detector.score(observations, best_actions)).mean())
+
+    best_detector, every_detector = best.fit_detector(), every.fit_detector()
+    assert preference(best_detector) > 3 * abs(preference(every_detector)) and preference(best_detector) > 1.0
+    assert best_detector.dataset_name == dataset.dataset_name
+    rows = dataset.best_episodes(0.5)
+    reference = ActionDensity(**SMALL_DENSITY).fit(
+        (dataset.observations[rows], dataset.actions[rows]), epochs=30, seed=0, device="cpu"
+    )
+    th.testing.assert_close(best_detector.score(observations, best_actions), reference.score(observations, best_actions))
+
+
+def test_the_best_episodes_are_refused_for_a_fitted_detector(dataset: OfflineReplayBuffer, density: Any) -> None:
+    with pytest.raises(ValueError, match=r"detector_best_episodes=0.5 chooses the pairs a detector given by name is fit"):
+        make(RLADSAC, dataset, detector=density, detector_best_episodes=0.5)
 
 
 def test_penalties_save_and_load(dataset: OfflineReplayBuffer, density: BaseDetector, tmp_path: Any) -> None:

@@ -40,6 +40,7 @@ from sb3_rlad.common.dataset_transforms import (
 )
 from sb3_rlad.common.env_util import make_env
 from sb3_rlad.common.reference_scores import ReferenceScores
+from sb3_rlad.common.validation import is_finite_number
 
 __all__ = ["DatasetStatistics", "DatasetTransforms", "OfflineReplayBuffer", "TransformOptions", "TransitionChunk"]
 
@@ -235,6 +236,22 @@ class OfflineReplayBuffer(ReplayBuffer):
     def dones(self) -> th.Tensor:  # type: ignore[override]
         """:return: 1.0 where the transition ends in a terminal state, shape (n, 1)"""
         return self._split(self._data)[4]
+
+    def best_episodes(self, fraction: float) -> th.Tensor:
+        """
+        The transitions of the episodes with the highest returns (of the dataset's own rewards, before any
+        transform), such as the expert half of a medium-expert mixture.
+
+        :param fraction: Share of the episodes to keep, in (0, 1]: the ``round(fraction * n_episodes)`` best, at
+            least one (ties: the earlier episode)
+        :return: Their row indices, in dataset order, shape (n,), on ``device``
+        """
+        if not (is_finite_number(fraction) and 0 < fraction <= 1):
+            raise ValueError(f"The share of the best episodes must be in (0, 1], got {fraction!r}")
+        returns = self.stats.episode_returns
+        best = np.zeros(len(returns), dtype=bool)
+        best[np.argsort(-returns, kind="stable")[: max(1, round(fraction * len(returns)))]] = True
+        return th.as_tensor(np.flatnonzero(np.repeat(best, self.stats.episode_lengths)), device=self.device)
 
     @property
     def row_width(self) -> int:

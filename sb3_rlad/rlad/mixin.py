@@ -13,6 +13,7 @@ from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.validation import is_finite_number, is_whole_number
 from sb3_rlad.detectors import BaseDetector, DetectorFileError, load_detector, make_detector
+from sb3_rlad.detectors.inputs import DetectorData
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY, registered_detector
 from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
 
@@ -65,6 +66,10 @@ class RLADMixin(OfflineAlgorithm):
     :param detector_kwargs: Hyperparameters of a detector given by name
     :param detector_fit_kwargs: ``fit()`` arguments of a detector given by name (epochs, batch_size, ...);
         the seed defaults to the model's
+    :param detector_best_episodes: Share of the dataset's episodes, those with the highest returns, whose pairs a
+        detector given by name is fitted on (1: every pair): the penalties then pull the policy towards the better
+        behaviour of a mixture, while the critic learns from every transition. The refits of fine-tuning use
+        every pair
     :param weight_fn: ``"inverse"``, ``"sigmoid"``, ``"exp"``, ``"none"`` (no loss weights; the detector is still
         used by a penalty) or a callable; None: the paper's choice for the detector (1/x for Deep SVDD, sigmoid(-x) for DAGMM)
     :param w_max: Upper bound on the weights (None: unbounded, with ``calibration="none"`` the paper's raw f)
@@ -88,6 +93,7 @@ class RLADMixin(OfflineAlgorithm):
         detector: str | BaseDetector | os.PathLike = "deep_svdd",
         detector_kwargs: dict[str, Any] | None = None,
         detector_fit_kwargs: dict[str, Any] | None = None,
+        detector_best_episodes: float = 1.0,
         weight_fn: str | WeightFunction | None = None,
         w_max: float | None = 1.0,
         calibration: str = "auto",
@@ -122,6 +128,8 @@ class RLADMixin(OfflineAlgorithm):
         self.detector_name = detector if isinstance(detector, str) and not _is_file(detector) else None
         self.detector_kwargs = detector_kwargs or {}
         self.detector_fit_kwargs = detector_fit_kwargs or {}
+        _check_best_episodes(detector_best_episodes, fitted_detector=self.detector_name is None)
+        self.detector_best_episodes = float(detector_best_episodes)
         self.detector: BaseDetector | None = None
         # SHA-256 of the detector file written by the last save(): load() checks the file beside the zip against it
         self.detector_file_sha256: str | None = None
@@ -202,7 +210,8 @@ class RLADMixin(OfflineAlgorithm):
 
     def fit_detector(self) -> BaseDetector:
         """
-        Fit the detector named at construction on the dataset's (observation, action) pairs.
+        Fit the detector named at construction on the dataset's (observation, action) pairs, those of its best
+        episodes if ``detector_best_episodes < 1``.
 
         :return: The fitted detector
         """
@@ -210,9 +219,15 @@ class RLADMixin(OfflineAlgorithm):
             raise ValueError("No detector name to fit: this model was given a fitted detector")
         detector = make_detector(self.detector_name, **self.detector_kwargs)
         fit_kwargs = {"seed": self.seed, **self.detector_fit_kwargs}
+        data: DetectorData = self.dataset
+        n_pairs = self.dataset.size()
+        if self.detector_best_episodes < 1:
+            rows = self.dataset.best_episodes(self.detector_best_episodes)
+            data, n_pairs = (self.dataset.observations[rows], self.dataset.actions[rows]), len(rows)
         if self.verbose >= 1:
-            print(f"Fitting the {self.detector_name} detector on {self.dataset.dataset_name} ({self.dataset.size():,} pairs)")
-        detector.fit(self.dataset, device=self.device, **fit_kwargs)
+            print(f"Fitting the {self.detector_name} detector on {self.dataset.dataset_name} ({n_pairs:,} pairs)")
+        detector.fit(data, device=self.device, **fit_kwargs)
+        detector.dataset_name = self.dataset.dataset_name
         if self.verbose >= 1:
             print(f"Fitted in {detector.fit_metadata['fit_seconds']:.1f} s")
         self.set_detector(detector)
@@ -574,6 +589,17 @@ def _row_penalty_scales(batch_size: int, offline_rows: int, online_scale: float,
 def _is_file(value: str) -> bool:
     """:return: Whether a detector given as text is a file: a registered name never is (a file of that name aside)"""
     return value not in DETECTOR_REGISTRY and (value.endswith(".pt") or os.path.isfile(value))
+
+
+def _check_best_episodes(detector_best_episodes: float, fitted_detector: bool) -> None:
+    """Refuse a share of the episodes outside (0, 1], or one below 1 for a detector that is already fitted."""
+    if not (is_finite_number(detector_best_episodes) and 0 < detector_best_episodes <= 1):
+        raise ValueError(f"detector_best_episodes must be in (0, 1] (1: every episode), got {detector_best_episodes!r}")
+    if fitted_detector and detector_best_episodes < 1:
+        raise ValueError(
+            f"detector_best_episodes={detector_best_episodes!r} chooses the pairs a detector given by name is fitted on; "
+            "this model is given a fitted detector: fit it on those pairs yourself, or leave detector_best_episodes at 1"
+        )
 
 
 def _check_penalties(
