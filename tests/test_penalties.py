@@ -198,7 +198,11 @@ def test_the_detector_of_the_best_episodes_prefers_their_actions() -> None:
     """Half of the bandit's actions are the reward's best: a density of the best half of the episodes (here single
     transitions) ranks them as more typical than the behaviour's, where a density of all the pairs cannot tell."""
     dataset = bandit_dataset(noise=0.1, n=2000, good_fraction=0.5)
-    fit = {"detector": "action_density", "detector_kwargs": SMALL_DENSITY, "detector_fit_kwargs": {"epochs": 30}}
+    fit: dict[str, Any] = {
+        "detector": "action_density",
+        "detector_kwargs": SMALL_DENSITY,
+        "detector_fit_kwargs": {"epochs": 30},
+    }
     best = make(RLADSAC, dataset, detector_best_episodes=0.5, **fit)
     every = make(RLADSAC, dataset, **fit)
     observations = np.random.default_rng(2).uniform(-1, 1, (500, 2)).astype(np.float32)
