@@ -211,6 +211,7 @@ def test_defaults_are_d3rlpys_reproduction() -> None:
     [
         ({"mmd_kernel": "cosine"}, "mmd_kernel must be 'laplacian' or 'gaussian'"),
         ({"ensemble_lambda": 1.5}, r"ensemble_lambda must be in \[0, 1\]"),
+        ({"ensemble_lambda": "0.5"}, r"ensemble_lambda must be in \[0, 1\], got '0.5'"),  # not a TypeError
         ({"n_mmd_samples": 0}, "n_mmd_samples must be at least 1"),
         ({"mmd_sigma": 0.0}, "mmd_sigma and lagrange_init must be positive"),
         ({"use_sde": True}, "use_sde must be False"),

@@ -287,6 +287,13 @@ def test_a_detector_without_a_layer_to_learn_with_is_refused(name: str, kwargs: 
         make_detector(name, **kwargs)
 
 
+@pytest.mark.parametrize("nu", [0.0, 1.5, float("nan"), "0.1"])
+def test_deep_svdd_refuses_a_nu_outside_its_range(nu: object) -> None:
+    """A string used to escape as a TypeError from the comparison."""
+    with pytest.raises(ValueError, match=r"detector 'deep_svdd': nu must be in \(0, 1\], got "):
+        make_detector("deep_svdd", objective="soft-boundary", nu=nu)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [

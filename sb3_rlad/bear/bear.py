@@ -14,6 +14,7 @@ from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
 from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.validation import is_share
 
 MMDKernel = Literal["laplacian", "gaussian"]
 SelfBEAR = TypeVar("SelfBEAR", bound="BEAR")
@@ -147,8 +148,8 @@ class BEAR(OfflineAlgorithm, SAC):
     ):
         if mmd_kernel not in ("laplacian", "gaussian"):
             raise ValueError(f"mmd_kernel must be 'laplacian' or 'gaussian', got {mmd_kernel!r}")
-        if not 0.0 <= ensemble_lambda <= 1.0:
-            raise ValueError(f"ensemble_lambda must be in [0, 1], got {ensemble_lambda}")
+        if not is_share(ensemble_lambda):
+            raise ValueError(f"ensemble_lambda must be in [0, 1], got {ensemble_lambda!r}")
         for name, value in (("n_target_samples", n_target_samples), ("n_mmd_samples", n_mmd_samples)):
             if value < 1:
                 raise ValueError(f"{name} must be at least 1, got {value}")

@@ -11,7 +11,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.validation import is_finite_number
+from sb3_rlad.common.validation import is_share
 
 FILE_FORMAT = "sb3_rlad.online_transitions"
 # The entries of a saved file and their types, checked before any is used
@@ -59,7 +59,7 @@ class MixedReplayBuffer(ReplayBuffer):
         """:raise ValueError: When the constructor's arguments make no buffer"""
         if not (isinstance(buffer_size, int) and buffer_size >= n_envs):
             raise ValueError(f"buffer_size must be a whole number >= n_envs ({n_envs}), got {buffer_size!r}")
-        if not (is_finite_number(offline_fraction) and 0 <= offline_fraction <= 1):
+        if not is_share(offline_fraction):
             raise ValueError(f"offline_fraction must be a number in [0, 1], got {offline_fraction!r}")
 
     @property

@@ -32,7 +32,7 @@ from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.safe_load import LITERALS_KEY, check_saved_algorithm, literal_objects, safe_custom_objects
 from sb3_rlad.common.target_update import TargetUpdater
-from sb3_rlad.common.validation import check_sizes, is_finite_number, is_whole_number
+from sb3_rlad.common.validation import check_sizes, is_finite_number, is_share, is_whole_number
 
 DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | Sequence[str | minari.MinariDataset]
 CompileSetting: TypeAlias = bool | Literal["auto"]
@@ -712,7 +712,7 @@ def _check_host_arguments(kwargs: dict[str, Any]) -> None:
         if widths is not None:
             check_sizes(**{"policy_kwargs net_arch" + ("" if network is None else f"[{network!r}]"): widths})
     for name in ("gamma", "tau"):
-        if name in kwargs and not (is_finite_number(kwargs[name]) and 0 <= kwargs[name] <= 1):
+        if name in kwargs and not is_share(kwargs[name]):
             raise ValueError(f"{name} must be a number in [0, 1], got {kwargs[name]!r}")
     if "ent_coef" in kwargs:
         check_ent_coef(kwargs["ent_coef"])

@@ -40,7 +40,7 @@ from sb3_rlad.common.dataset_transforms import (
 )
 from sb3_rlad.common.env_util import make_env
 from sb3_rlad.common.reference_scores import ReferenceScores
-from sb3_rlad.common.validation import is_finite_number
+from sb3_rlad.common.validation import is_share
 
 __all__ = ["DatasetStatistics", "DatasetTransforms", "OfflineReplayBuffer", "TransformOptions", "TransitionChunk"]
 
@@ -246,7 +246,7 @@ class OfflineReplayBuffer(ReplayBuffer):
             least one (ties: the earlier episode)
         :return: Their row indices, in dataset order, shape (n,), on ``device``
         """
-        if not (is_finite_number(fraction) and 0 < fraction <= 1):
+        if not is_share(fraction, zero_allowed=False):
             raise ValueError(f"The share of the best episodes must be in (0, 1], got {fraction!r}")
         returns = self.stats.episode_returns
         best = np.zeros(len(returns), dtype=bool)

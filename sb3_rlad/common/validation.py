@@ -10,6 +10,11 @@ def is_finite_number(value: object) -> TypeGuard[float]:
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def is_share(value: object, zero_allowed: bool = True) -> TypeGuard[float]:
+    """:return: Whether ``value`` is a finite real number in [0, 1], or in (0, 1] where ``zero_allowed`` is False"""
+    return is_finite_number(value) and (value >= 0 if zero_allowed else value > 0) and value <= 1
+
+
 def is_whole_number(value: object, minimum: int) -> TypeGuard[int]:
     """:return: Whether ``value`` is a whole number >= ``minimum`` (a bool is not)"""
     return isinstance(value, int) and not isinstance(value, bool) and value >= minimum

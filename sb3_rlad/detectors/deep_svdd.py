@@ -7,7 +7,7 @@ import torch as th
 import torch.nn.functional as F
 from torch import nn
 
-from sb3_rlad.common.validation import check_sizes
+from sb3_rlad.common.validation import check_sizes, is_share
 from sb3_rlad.detectors.base import ActionFeatures, BaseDetector
 from sb3_rlad.detectors.training import CHUNK_SIZE, TrainingConfig
 
@@ -79,8 +79,8 @@ class DeepSVDD(BaseDetector):
         )
         if objective not in ("one-class", "soft-boundary"):
             raise ValueError(f"objective must be 'one-class' or 'soft-boundary', got {objective!r}")
-        if not 0.0 < nu <= 1.0:
-            raise ValueError(f"nu must be in (0, 1], got {nu}")
+        if not is_share(nu, zero_allowed=False):
+            raise ValueError(f"nu must be in (0, 1], got {nu!r}")
         check_sizes(hidden_sizes=hidden_sizes, rep_dim=rep_dim)
         self.hidden_sizes = tuple(hidden_sizes)
         self.rep_dim = rep_dim

@@ -11,7 +11,7 @@ from sb3_rlad.common.files import file_sha256
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline import OfflineAlgorithm
-from sb3_rlad.common.validation import is_finite_number, is_whole_number
+from sb3_rlad.common.validation import is_finite_number, is_share, is_whole_number
 from sb3_rlad.detectors import BaseDetector, DetectorFileError, load_detector, make_detector
 from sb3_rlad.detectors.inputs import DetectorData
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY, registered_detector
@@ -441,7 +441,7 @@ class RLADMixin(OfflineAlgorithm):
                 raise ValueError(f"{name} must be a whole number >= 0, got {steps!r}")
         shares = {"penalty_final_scale": penalty_final_scale, "online_penalty_scale": online_penalty_scale}
         for name, share in shares.items():
-            if share is not None and not (is_finite_number(share) and 0 <= share <= 1):
+            if share is not None and not is_share(share):
                 raise ValueError(f"{name} must be a number in [0, 1], got {share!r}")
         super().check_finetune_arguments(total_timesteps, n_envs, **kwargs)
 
@@ -593,7 +593,7 @@ def _is_file(value: str) -> bool:
 
 def _check_best_episodes(detector_best_episodes: float, fitted_detector: bool) -> None:
     """Refuse a share of the episodes outside (0, 1], or one below 1 for a detector that is already fitted."""
-    if not (is_finite_number(detector_best_episodes) and 0 < detector_best_episodes <= 1):
+    if not is_share(detector_best_episodes, zero_allowed=False):
         raise ValueError(f"detector_best_episodes must be in (0, 1] (1: every episode), got {detector_best_episodes!r}")
     if fitted_detector and detector_best_episodes < 1:
         raise ValueError(
