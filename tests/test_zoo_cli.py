@@ -134,14 +134,16 @@ def test_every_rlad_host_defaults_to_the_score_as_an_actor_penalty(algo: str) ->
 
 
 def test_the_recommended_setting_takes_the_stronger_penalty_on_hopper_only() -> None:
-    """The hopper entries of rlad_sac share one setting, which differs from the default in the penalty alone."""
+    """The hopper entries of rlad_sac share one setting, which differs from the default in the penalty and the
+    detector's episodes alone."""
     default = resolve_hyperparams("rlad_sac", "default")
+    hopper_only = ("dataset", "actor_penalty", "detector_best_episodes")
     for key in ("mini-d4rl/hopper/medium-v0", "mini-d4rl/hopper/medium-replay-v0", "mini-d4rl/hopper/medium-expert-v0"):
         hopper = resolve_hyperparams("rlad_sac", key)
-        assert hopper["actor_penalty"] == 1.0
-        different = {name for name in default if name not in ("dataset", "actor_penalty") and hopper[name] != default[name]}
+        assert (hopper["actor_penalty"], hopper["detector_best_episodes"]) == (1.0, 0.5)
+        different = {name for name in default if name not in hopper_only and hopper[name] != default[name]}
         assert not different
-    assert default["actor_penalty"] == 0.1
+    assert (default["actor_penalty"], default["detector_best_episodes"]) == (0.1, 1.0)
     assert resolve_hyperparams("rlad_sac", "mini-d4rl/walker2d/medium-v0")["actor_penalty"] == 0.1
 
 

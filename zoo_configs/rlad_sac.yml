@@ -11,7 +11,7 @@
 # - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
 #   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
 # One setting for every dataset family (no per-dataset search): the hopper datasets take a stronger actor penalty
-# (lambda = 1, measured better on all three; docs: benchmarks page), the halfcheetah ones lighter penalties when
+# and a density of their better episodes (measured better on all three; docs: benchmarks page), the halfcheetah ones lighter penalties when
 # fine-tuned (measured on medium-replay; docs: fine-tuning page), every other entry differs from 'default' only in
 # its dataset.
 
@@ -44,12 +44,14 @@ default: &rlad-sac-defaults
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.
-# Hopper: lambda = 1. With 0.1 the policy swings between expert-like and medium-like returns from one evaluation to
-# the next on medium-expert; the stronger pull to the data holds it (and does not hurt medium or medium-replay).
-# For other Hopper data: -params actor_penalty:1.0
+# Hopper: lambda = 1, and the density fitted on the best half of the episodes by return. With lambda 0.1 the policy
+# swings between expert-like and medium-like returns from one evaluation to the next on medium-expert; the stronger
+# pull to the data holds it, and a density of the better half pulls to the better gait (measured on all three).
+# For other Hopper data: -params actor_penalty:1.0 detector_best_episodes:0.5
 mini-d4rl/hopper/medium-v0: &rlad-sac-hopper
   <<: *rlad-sac-defaults
   actor_penalty: 1.0
+  detector_best_episodes: 0.5
 mini-d4rl/hopper/medium-replay-v0:
   <<: *rlad-sac-hopper
 mini-d4rl/hopper/medium-expert-v0:
