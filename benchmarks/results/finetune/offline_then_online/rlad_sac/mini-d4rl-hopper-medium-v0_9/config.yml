@@ -1,0 +1,42 @@
+actor_penalty: 1.0
+actor_penalty_floor: null
+actor_weighting: next
+batch_size: 256
+calibration: auto
+compile_update: auto
+dataset: mini-d4rl/hopper/medium-v0
+dataset_kwargs:
+  normalize_observations: true
+detector: action_density
+detector_best_episodes: 0.5
+detector_fit_kwargs: null
+detector_kwargs:
+  atanh_actions: true
+divergence_check_interval: 100
+ent_coef: 0.05
+finetune_kwargs:
+  offline_fraction: 0.5
+  learning_starts: 0
+  train_freq: 1
+  gradient_steps: 1
+  penalty_decay_steps: 0
+finetune_steps: 30000
+fused_optimizers: true
+gamma: 0.99
+learning_rate: 0.0003
+max_abs_q: 1000000.0
+n_timesteps: 30000
+policy: MlpPolicy
+policy_kwargs:
+  net_arch:
+  - 256
+  - 256
+seed: 1
+target_entropy: auto
+target_penalty: 0.0
+target_penalty_clip: 10.0
+target_update_interval: 1
+tau: 0.005
+use_sde: false
+w_max: 1.0
+weight_fn: none
