@@ -11,9 +11,9 @@
 # - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
 #   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
 # One setting for every dataset family (no per-dataset search): the hopper datasets take a stronger actor penalty
-# and a density of their better episodes (measured better on all three; docs: benchmarks page), the halfcheetah ones lighter penalties when
-# fine-tuned (measured on medium-replay; docs: fine-tuning page), every other entry differs from 'default' only in
-# its dataset.
+# and a density of their better episodes (measured better on all three; docs: benchmarks page), the halfcheetah
+# ones lighter penalties when fine-tuned (measured on medium-replay; docs: fine-tuning page), every other entry
+# differs from 'default' only in its dataset.
 
 default: &rlad-sac-defaults
   # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
