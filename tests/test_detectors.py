@@ -287,6 +287,12 @@ def test_a_detector_without_a_layer_to_learn_with_is_refused(name: str, kwargs: 
         make_detector(name, **kwargs)
 
 
+@pytest.mark.parametrize("fraction", [-0.1, 1.0, float("nan"), "0.1"])
+def test_a_validation_fraction_outside_zero_to_one_is_refused(fraction: object) -> None:
+    with pytest.raises(ValueError, match=r"detector 'action_density': validation_fraction must be in \[0, 1\), got "):
+        make_detector("action_density", validation_fraction=fraction)
+
+
 @pytest.mark.parametrize("nu", [0.0, 1.5, float("nan"), "0.1"])
 def test_deep_svdd_refuses_a_nu_outside_its_range(nu: object) -> None:
     """A string used to escape as a TypeError from the comparison."""

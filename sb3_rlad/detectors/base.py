@@ -15,7 +15,7 @@ from stable_baselines3.common.utils import get_device
 from torch import nn
 
 from sb3_rlad.common.files import atomic_path
-from sb3_rlad.common.validation import check_sizes, is_finite_number
+from sb3_rlad.common.validation import check_sizes, is_finite_number, is_share
 from sb3_rlad.detectors.action_model import ACTION_MODEL_BATCH_SIZE, ACTION_MODEL_LR, ResidualActionModel
 from sb3_rlad.detectors.checkpoint import FILE_FORMAT, FORMAT_VERSION
 from sb3_rlad.detectors.inputs import (
@@ -86,8 +86,8 @@ class BaseDetector(nn.Module, ABC):
         atanh_actions: bool = False,
     ) -> None:
         super().__init__()
-        if not 0.0 <= validation_fraction < 1.0:
-            raise ValueError(f"validation_fraction must be in [0, 1), got {validation_fraction}")
+        if not (is_share(validation_fraction) and validation_fraction < 1):
+            raise ValueError(f"validation_fraction must be in [0, 1), got {validation_fraction!r}")
         if action_features not in ("raw", "residual"):
             raise ValueError(f"action_features must be 'raw' or 'residual', got {action_features!r}")
         self.validation_fraction = validation_fraction
