@@ -36,6 +36,7 @@ import pandas as pd
 from sb3_rlad import benchmark
 from sb3_rlad.common.files import atomic_path, write_text
 from sb3_rlad.zoo.aggregate import run_table
+from sb3_rlad.zoo.runs import logged_datasets
 
 RESULTS = Path(__file__).parent / "results" / "finetune"
 FINETUNED = "rlad_sac,sac,iql"
@@ -56,8 +57,10 @@ def run_grids(args: argparse.Namespace) -> pd.DataFrame:
     # Checkpoints every 10k steps: an interrupted run (offline phase and fine-tuning) resumes from the last one
     shared = ["--eval-freq", str(args.eval_freq), "--eval-episodes", "10", "--save-freq", "10000",
               "--max-workers", str(args.max_workers), "--finetune-steps", str(args.online_steps)]  # fmt: skip
-    # The tables cover the default datasets and seeds and those given, whichever part this invocation runs
-    table_datasets = benchmark.union(DATASETS, ",".join(benchmark.parse_datasets(args.datasets)))
+    # The tables cover the default datasets and seeds, those given and every dataset an earlier invocation ran
+    logged = [dataset for folder in (args.results / "offline_then_online", args.results / "scratch")
+              for dataset in logged_datasets(folder)]  # fmt: skip
+    table_datasets = benchmark.union(DATASETS, ",".join(benchmark.parse_datasets(args.datasets)), *logged)
     table_seeds = benchmark.seed_union(DEFAULT_SEEDS, args.seeds)
     if args.aggregate_only:
         rows = []
@@ -143,7 +146,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     """
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument(
-        "--datasets", default=DATASETS, help="comma-separated dataset ids to run (the table has the defaults too)"
+        "--datasets",
+        default=DATASETS,
+        help="comma-separated dataset ids to run (the table has the defaults and the earlier runs too)",
     )
     rows = f"{FINETUNED},{SCRATCH}"
     parser.add_argument("--rows", default=rows, help=f"comma-separated rows to run (default {rows}); the table has all")

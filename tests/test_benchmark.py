@@ -336,8 +336,20 @@ def test_the_score_script_rewrites_the_whole_grids_table_after_every_seed(monkey
     assert calls == [grid]
 
 
-def test_the_finetune_script_tables_cover_the_default_datasets_and_seeds(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Fine-tuning one more dataset (walker2d, seed 3) keeps the other datasets' and seeds' runs in the tables."""
+def test_the_finetune_script_tables_cover_the_default_datasets_and_seeds(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """
+    Fine-tuning one more dataset (walker2d, seed 3) keeps the other datasets' and seeds' runs in the tables, and
+    those of a dataset an earlier invocation ran (halfcheetah-medium), but not of one whose only run is unfinished.
+    """
+    for dataset, folder_name in [
+        ("mini-d4rl/halfcheetah/medium-v0", "mini-d4rl-halfcheetah-medium-v0_1"),
+        ("mini-d4rl/hopper/expert-v0", f"mini-d4rl-hopper-expert-v0_1{PARTIAL_SUFFIX}"),
+    ]:
+        run_folder = tmp_path / "offline_then_online" / "rlad_sac" / folder_name
+        run_folder.mkdir(parents=True)
+        (run_folder / "args.yml").write_text(yaml.safe_dump({"env": dataset, "seed": 0}))
     ran: list[tuple[str, str, str]] = []
     planned: list[tuple[str, str]] = []
 
@@ -352,6 +364,9 @@ def test_the_finetune_script_tables_cover_the_default_datasets_and_seeds(monkeyp
     monkeypatch.setattr(benchmark, "main", run)
     monkeypatch.setattr(benchmark, "plan", plan)
     with pytest.raises(SystemExit):  # nothing finished: "No finished run"
-        finetune.main(["--datasets", "mini-d4rl/walker2d/medium-v0", "--rows", "rlad_sac", "--seeds", "3"])
+        finetune.main(
+            ["--datasets", "mini-d4rl/walker2d/medium-v0", "--rows", "rlad_sac", "--seeds", "3", "-f", str(tmp_path)]
+        )
     assert ran == [("rlad_sac", "mini-d4rl/walker2d/medium-v0", "3")]
-    assert planned == [(finetune.DATASETS, "0,1,2,3")] * 2  # the offline-then-online grid and the scratch grid
+    table_datasets = f"{finetune.DATASETS},mini-d4rl/halfcheetah/medium-v0"
+    assert planned == [(table_datasets, "0,1,2,3")] * 2  # the offline-then-online grid and the scratch grid

@@ -211,6 +211,20 @@ def find_run(
     return None
 
 
+def logged_datasets(log_folder: Path) -> list[str]:
+    """
+    :param log_folder: A log folder, ``<log-folder>/<algo>/<slug>_<n>/`` inside
+    :return: The dataset ids (``env`` in ``args.yml``) of its finished runs, each once, sorted
+    """
+    found = set()
+    for path in log_folder.glob(f"*/*/{ARGS_FILE}"):
+        if not path.parent.name.endswith(PARTIAL_SUFFIX):
+            env = load_yaml(path).get("env")
+            if isinstance(env, str):
+                found.add(env)
+    return sorted(found)
+
+
 def same_arguments(folder: Path, arguments: dict[str, Any]) -> bool:
     """:return: Whether the run in ``folder`` was started with these command-line argument values"""
     if not arguments:
