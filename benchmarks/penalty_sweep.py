@@ -94,6 +94,8 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     "cql_actor0.1_ent0.05": ("rlad_cql", [*CQL_PENALTY, "ent_coef:0.05", "compile_update:True"]),
     "td3_actor0.03": ("rlad_td3", [*DENSITY, "actor_penalty:0.03", "target_penalty:0"]),
     "td3_actor0.1": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0"]),
+    # The recommended setting's penalty and standardized observations on the deterministic host (no entropy term)
+    "td3_actor0.1_normalized": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", NORMALIZED]),
     "td3_actor0.3": ("rlad_td3", [*DENSITY, "actor_penalty:0.3", "target_penalty:0"]),
     "td3_actor1": ("rlad_td3", [*DENSITY, "actor_penalty:1", "target_penalty:0"]),
     "td3_actor0.1_target0.03": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0.03"]),
