@@ -350,6 +350,9 @@ def test_the_finetune_script_tables_cover_the_default_datasets_and_seeds(
         run_folder = tmp_path / "offline_then_online" / "rlad_sac" / folder_name
         run_folder.mkdir(parents=True)
         (run_folder / "args.yml").write_text(yaml.safe_dump({"env": dataset, "seed": 0}))
+    stray = tmp_path / "scratch" / "sac" / "mini-d4rl-hopper-expert-v0_1"  # an args.yml that is not a mapping
+    stray.mkdir(parents=True)
+    (stray / "args.yml").write_text("- mini-d4rl/hopper/expert-v0\n")
     ran: list[tuple[str, str, str]] = []
     planned: list[tuple[str, str]] = []
 

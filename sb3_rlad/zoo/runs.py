@@ -219,7 +219,8 @@ def logged_datasets(log_folder: Path) -> list[str]:
     found = set()
     for path in log_folder.glob(f"*/*/{ARGS_FILE}"):
         if not path.parent.name.endswith(PARTIAL_SUFFIX):
-            env = load_yaml(path).get("env")
+            arguments = load_yaml(path)
+            env = arguments.get("env") if isinstance(arguments, dict) else None
             if isinstance(env, str):
                 found.add(env)
     return sorted(found)
