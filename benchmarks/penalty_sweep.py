@@ -57,6 +57,10 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
         "rlad_sac",
         [*HOPPER_RECOMMENDED, "policy_kwargs:dict(net_arch=[256, 256], n_critics=10)"],
     ),
+    "sac_actor0.1_ent0.05_normalized_critics10": (
+        "rlad_sac",
+        [*RECOMMENDED, "policy_kwargs:dict(net_arch=[256, 256], n_critics=10)"],
+    ),
     # Four times the batch: a steadier actor gradient between evaluations
     "sac_actor1_ent0.05_normalized_batch1024": ("rlad_sac", [*HOPPER_RECOMMENDED, "batch_size:1024"]),
     # rl-zoo's linear learning-rate decay to 0 over the run: calmer late updates where the last score swings
