@@ -57,11 +57,6 @@ def run_grids(args: argparse.Namespace) -> pd.DataFrame:
     # Checkpoints every 10k steps: an interrupted run (offline phase and fine-tuning) resumes from the last one
     shared = ["--eval-freq", str(args.eval_freq), "--eval-episodes", "10", "--save-freq", "10000",
               "--max-workers", str(args.max_workers), "--finetune-steps", str(args.online_steps)]  # fmt: skip
-    # The tables cover the default datasets and seeds, those given and every dataset an earlier invocation ran
-    logged = [dataset for folder in (args.results / "offline_then_online", args.results / "scratch")
-              for dataset in logged_datasets(folder)]  # fmt: skip
-    table_datasets = benchmark.union(DATASETS, ",".join(benchmark.parse_datasets(args.datasets)), *logged)
-    table_seeds = benchmark.seed_union(DEFAULT_SEEDS, args.seeds)
     if args.aggregate_only:
         rows = []
     finetuned = [row for row in FINETUNED.split(",") if row in rows]
@@ -72,6 +67,10 @@ def run_grids(args: argparse.Namespace) -> pd.DataFrame:
             ["sac"] if SCRATCH in rows else [],
         ),
     }
+    # The tables cover the default datasets and seeds, those given and every dataset an earlier invocation ran
+    logged = [dataset for folder in grids for dataset in logged_datasets(folder)]
+    table_datasets = benchmark.union(DATASETS, ",".join(benchmark.parse_datasets(args.datasets)), *logged)
+    table_seeds = benchmark.seed_union(DEFAULT_SEEDS, args.seeds)
     runs = []
     for folder, (grid, to_run) in grids.items():
         grid = [*grid, *shared, "-f", str(folder)]
