@@ -72,8 +72,8 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     # The density of the best half of the episodes by return: the pull towards the better behaviour of a mixture
     "sac_actor1_ent0.05_normalized_best0.5": ("rlad_sac", [*HOPPER_RECOMMENDED, "detector_best_episodes:0.5"]),
     "sac_actor0.1_ent0.05_normalized_best0.5": ("rlad_sac", [*RECOMMENDED, "detector_best_episodes:0.5"]),
-    # A smaller fixed entropy coefficient: alpha log pi of a policy held narrow by the penalty is a fifth of walker2d's
-    # reward per step at 0.05, and it enters every bootstrapped value
+    # A smaller fixed entropy coefficient: alpha log pi of a policy held narrow by the penalty is about half of
+    # walker2d's reward per step at 0.05, and it enters every bootstrapped value
     "sac_actor0.1_ent0.01_normalized": (
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.01", NORMALIZED],
