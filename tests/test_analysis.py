@@ -17,6 +17,7 @@ from sb3_rlad.analysis import (
     OODResult,
     QFunction,
     StateActionSet,
+    action_ranking_table,
     algorithm_class,
     dataset_pairs,
     pendulum_q_table,
@@ -25,6 +26,8 @@ from sb3_rlad.analysis import (
     plot_weight_q_difference,
     q_difference_table,
     random_policy_pairs,
+    steps_to_termination,
+    summary_markdown,
     summary_table,
     tsne_table,
 )
@@ -50,7 +53,7 @@ def gaussian_pairs(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.nda
 
 def linear_sac(env: gym.Env | str, seed: int, weights: list[tuple[list[float], float]]) -> SAC:
     """An SB3 SAC whose Q-networks are the given linear functions (weights, bias) of [obs, scaled action]."""
-    model = SAC("MlpPolicy", env, policy_kwargs=LINEAR_CRITIC, seed=seed, device="cpu")
+    model = SAC("MlpPolicy", env, policy_kwargs={**LINEAR_CRITIC, "n_critics": len(weights)}, seed=seed, device="cpu")
     with th.no_grad():
         for q_net, (weight, bias) in zip(model.critic.q_networks, weights, strict=True):
             layer = q_net.get_submodule("0")
@@ -146,6 +149,58 @@ def test_summary_table_by_hand() -> None:
     assert summary["mean_abs_q_difference"] == pytest.approx(2.5 / 3)
     assert summary["frac_overestimated"] == pytest.approx(1 / 3)
     assert summary["mean_weight"] == pytest.approx(0.5)
+
+
+def test_the_pairs_before_a_termination_count_down_to_it() -> None:
+    # Episodes of 3 (terminated), 2 (truncated) and 4 (terminated) steps
+    ends = np.array([0, 0, 1, 0, 0, 0, 0, 0, 1], bool), np.array([0, 0, 0, 0, 1, 0, 0, 0, 0], bool)
+    observations = np.arange(18, dtype=np.float32).reshape(9, 2)
+    box = gym.spaces.Box(-100.0, 100.0, (2,), np.float32)
+    buffer = OfflineReplayBuffer.from_arrays(
+        observations=observations, actions=np.zeros((9, 1), np.float32), rewards=np.zeros(9, np.float32),
+        next_observations=observations + 1, terminations=ends[0], truncations=ends[1], observation_space=box,
+        action_space=gym.spaces.Box(-2.0, 2.0, (1,), np.float32), device="cpu",
+    )  # fmt: skip
+    np.testing.assert_array_equal(steps_to_termination(buffer), [3, 2, 1, np.inf, np.inf, 4, 3, 2, 1])
+    last_two = dataset_pairs(buffer, before_termination=2)
+    np.testing.assert_array_equal(last_two.observations, observations[[1, 2, 7, 8]])
+    drawn = dataset_pairs(buffer, 3, seed=1, before_termination=2)
+    assert len(drawn) == 3 and np.isin(drawn.observations[:, 0], observations[[1, 2, 7, 8], 0]).all()
+    with pytest.raises(ValueError, match="before_termination must be at least 1 step, got 0"):
+        dataset_pairs(buffer, before_termination=0)
+
+
+def test_action_ranking_of_a_critic_against_itself_and_its_mirror() -> None:
+    obs_mean, obs_std = np.array([0.5, -0.5, 1.0], np.float32), np.array([2.0, 1.0, 4.0], np.float32)
+    q_star_model = linear_sac("Pendulum-v1", 0, [([1.0, -2.0, 0.5, 3.0], 0.5)])
+    q_star_model.dataset_transforms = DatasetTransforms(obs_mean, obs_std).to_dict()  # type: ignore[attr-defined]
+    mirror = linear_sac("Pendulum-v1", 0, [([-1.0, 2.0, -0.5, -3.0], -0.5)])  # the same actor, Q negated
+    mirror.policy.actor.load_state_dict(q_star_model.policy.actor.state_dict())
+    mirror.dataset_transforms = q_star_model.dataset_transforms  # type: ignore[attr-defined]
+    rng = np.random.default_rng(2)
+    observations = rng.normal(size=(40, 3)).astype(np.float32)
+    actions = rng.uniform(-2, 2, size=(40, 1)).astype(np.float32)
+    pairs = StateActionSet("D", observations, actions)
+    q_star = QFunction(q_star_model)
+
+    greedy = q_star.policy_actions(observations)
+    expected_greedy, _ = q_star_model.predict((observations - obs_mean) / obs_std, deterministic=True)
+    np.testing.assert_allclose(greedy, expected_greedy, rtol=1e-5, atol=1e-6)
+    advantage = 3.0 * (greedy[:, 0] - actions[:, 0]) / 2.0  # the action's weight times the rescaled difference
+
+    table = action_ranking_table({"itself": q_star, "mirror": QFunction(mirror)}, q_star, [pairs])
+    itself, mirrored = table.loc[("itself", "D")], table.loc[("mirror", "D")]
+    assert itself["n"] == mirrored["n"] == 40
+    assert itself["mean_action_gap"] == pytest.approx(np.abs(greedy - actions).mean() / 2.0, rel=1e-5)
+    assert itself["mean_advantage"] == pytest.approx(advantage.mean(), rel=1e-4)
+    assert itself["mean_advantage_star"] == pytest.approx(advantage.mean(), rel=1e-4)
+    assert mirrored["mean_advantage"] == pytest.approx(-advantage.mean(), rel=1e-4)
+    assert itself["frac_preferred"] == pytest.approx((advantage > 0).mean())
+    assert mirrored["frac_preferred"] == pytest.approx(1.0 - (advantage > 0).mean())
+    assert (itself["rank_correlation"], itself["frac_same_sign"]) == (pytest.approx(1.0), 1.0)
+    assert (mirrored["rank_correlation"], mirrored["frac_same_sign"]) == (pytest.approx(-1.0), 0.0)
+    markdown = summary_markdown(table).splitlines()
+    assert markdown[0].startswith("| model | set | n | mean_action_gap |") and markdown[2].startswith("| itself | D | 40 | ")
 
 
 @pytest.fixture
@@ -310,6 +365,10 @@ def test_command_line(
     }
     assert summary.set_index(["model", "set"]).loc[("sac", "D_ood"), "n"] == n_ood
     assert (out / "qdiff_weights.png").stat().st_size > 0 and (out / "qdiff_summary.md").read_text().startswith("| model")
+    assert main(["qrank", *dataset, "--models", *models, "--qstar", qstar, "--n-normal", "100", "-o", str(out)]) == 0
+    ranking = pd.read_csv(out / "qrank.csv")  # Pendulum never terminates: D alone
+    assert list(zip(ranking["model"], ranking["set"], strict=True)) == [("RLAD-SAC", "D"), ("sac", "D")]
+    assert (ranking["n"] == 100).all() and ranking["rank_correlation"].between(-1, 1).all()
     assert (
         main(["tsne", *dataset, "--ood", str(out / "ood.npz"), "--n-per-set", "50", "--perplexity", "5", "-o", str(out)]) == 0
     )

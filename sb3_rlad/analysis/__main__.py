@@ -6,6 +6,8 @@ Command line of the Q-value analysis (paper sections 5.1, 5.2 and A.3)::
         [--threshold-factor 10] [--threshold-samples N] [--mc-samples 50] [--dropout 0.1] [--epochs N] [--seed 0]
     python -m sb3_rlad.analysis qdiff --dataset mini-d4rl/hopper/medium-v0 --qstar hopper-sac.zip \\
         --models RLAD-SAC=rlad_sac:run1/model.zip SAC=sac:run2/model.zip -o out/ [--ood out/ood.npz] [--n-normal 10000]
+    python -m sb3_rlad.analysis qrank --dataset mini-d4rl/walker2d/medium-v0 --qstar walker2d-sac.zip \\
+        --models RLAD-SAC=rlad_sac:run1/model.zip -o out/ [--n-normal 10000] [--before-termination 30]
     python -m sb3_rlad.analysis tsne --dataset mini-d4rl/hopper/medium-v0 -o out/ [--ood out/ood.npz] [--n-per-set 1000]
     python -m sb3_rlad.analysis pendulum-q --qstar pendulum-sac.zip --models RLAD-SAC=rlad_sac:run/model.zip -o out/
 
@@ -31,6 +33,7 @@ from sb3_rlad.analysis.qvalues import (
     summary_table,
     train_qstar,
 )
+from sb3_rlad.analysis.ranking import action_ranking_table
 from sb3_rlad.common.files import write_text
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.overrides import set_num_threads
@@ -87,10 +90,23 @@ def _parser() -> argparse.ArgumentParser:
     models.add_argument("--models", nargs="+", default=[], metavar="[LABEL=]ALGO:PATH", help="trained models")
     models.add_argument("--reduce", choices=["min", "mean"], default="min", help="over the critic's Q-networks (default min)")
     commands.add_parser("ood", parents=[common, dataset, ood], help="extract D_ood (autoencoder + MC dropout) into ood.npz")
-    qdiff = commands.add_parser("qdiff", parents=[common, dataset, ood, with_ood, models], help="Q - Q* on D and D_ood")
-    qdiff.add_argument("--qstar", required=True, help="zip of the online SB3 SAC (Q* proxy)")
-    qdiff.add_argument("--n-normal", type=int, default=10_000, help="pairs drawn from D (default 10000)")
+    against_qstar = argparse.ArgumentParser(add_help=False)
+    against_qstar.add_argument("--qstar", required=True, help="zip of the online SB3 SAC (Q* proxy)")
+    against_qstar.add_argument("--n-normal", type=int, default=10_000, help="pairs drawn from D (default 10000)")
+    qdiff_parents = [common, dataset, ood, with_ood, models, against_qstar]
+    qdiff = commands.add_parser("qdiff", parents=qdiff_parents, help="Q - Q* on D and D_ood")
     qdiff.add_argument("--weights-from", help="label of the RLAD model whose weights the others get (default: the first)")
+    qrank = commands.add_parser(
+        "qrank",
+        parents=[common, dataset, models, against_qstar],
+        help="the critic's ranking of pi(s) against the data's action, and Q*'s",
+    )
+    qrank.add_argument(
+        "--before-termination",
+        type=int,
+        default=30,
+        help="a second set: pairs at most this many steps before a termination (default 30; 0: none)",
+    )
     tsne = commands.add_parser("tsne", parents=[common, dataset, ood, with_ood], help="t-SNE of D and D_ood")
     tsne.add_argument("--n-per-set", type=int, default=1_000, help="pairs embedded per set (default 1000)")
     tsne.add_argument("--perplexity", type=float, default=30.0, help="t-SNE perplexity (default 30)")
@@ -170,6 +186,23 @@ def _qdiff(args: argparse.Namespace) -> None:
     print(f"wrote {figure}, {figure.with_suffix('.csv')}, {output / 'qdiff_summary.csv'}, {output / 'qdiff_summary.md'}")
 
 
+def _qrank(args: argparse.Namespace) -> None:
+    if not args.models:
+        raise ValueError("qrank needs --models")
+    buffer = _raw_dataset(args)
+    sets = [dataset_pairs(buffer, args.n_normal, args.seed)]
+    if args.before_termination:
+        name = f"D, <= {args.before_termination} steps before a termination"
+        sets.append(dataset_pairs(buffer, args.n_normal, args.seed, name, before_termination=args.before_termination))
+    q_star = QFunction(load_qstar(args.qstar, args.device), args.reduce)
+    table = action_ranking_table(_q_functions(args), q_star, [pairs for pairs in sets if len(pairs) > 0])
+    output = Path(args.output)
+    write_text(output / "qrank.csv", table.to_csv())
+    write_text(output / "qrank.md", summary_markdown(table))
+    print(table.to_string(float_format=lambda value: f"{value:.3f}"))
+    print(f"wrote {output / 'qrank.csv'} and {output / 'qrank.md'}")
+
+
 def _tsne(args: argparse.Namespace) -> None:
     buffer = _raw_dataset(args)
     sets = [dataset_pairs(buffer, args.n_per_set, args.seed), _ood_set(args, buffer).ood]
@@ -195,7 +228,7 @@ def _qstar(args: argparse.Namespace) -> None:
     print(f"Q* proxy: {path}")
 
 
-COMMANDS = {"qstar": _qstar, "ood": _ood, "qdiff": _qdiff, "tsne": _tsne, "pendulum-q": _pendulum_q}
+COMMANDS = {"qstar": _qstar, "ood": _ood, "qdiff": _qdiff, "qrank": _qrank, "tsne": _tsne, "pendulum-q": _pendulum_q}
 
 if __name__ == "__main__":
     sys.exit(main())

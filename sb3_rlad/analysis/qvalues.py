@@ -86,7 +86,13 @@ def unscale_actions(scaled_actions: np.ndarray, action_space: spaces.Box) -> np.
     return (low + 0.5 * (scaled_actions + 1.0) * (high - low)).astype(np.float32)
 
 
-def dataset_pairs(buffer: OfflineReplayBuffer, n_samples: int | None = None, seed: int = 0, name: str = "D") -> StateActionSet:
+def dataset_pairs(
+    buffer: OfflineReplayBuffer,
+    n_samples: int | None = None,
+    seed: int = 0,
+    name: str = "D",
+    before_termination: int | None = None,
+) -> StateActionSet:
     """
     The dataset's (s, a) pairs in the env's own units.
 
@@ -94,16 +100,35 @@ def dataset_pairs(buffer: OfflineReplayBuffer, n_samples: int | None = None, see
     :param n_samples: Pairs drawn uniformly without replacement (None or more than the dataset: all of them)
     :param seed: Seed of the draw
     :param name: Name of the set
+    :param before_termination: Only the pairs at most this many steps before the terminal transition of an
+        episode that ends in a termination (the terminal transition counts as 1; truncated episodes give none)
     :return: The pairs
     """
     if buffer.transforms.obs_mean is not None:
         raise ValueError(f"Dataset {buffer.dataset_name} was loaded with normalize_observations: load it without transforms")
     observations = buffer.observations.cpu().numpy()
     actions = unscale_actions(buffer.actions.cpu().numpy(), buffer.action_space)
-    if n_samples is not None and n_samples < len(observations):
-        rows = np.sort(seeded_rng(seed, "dataset-pairs").choice(len(observations), n_samples, replace=False))
-        observations, actions = observations[rows], actions[rows]
-    return StateActionSet(name, observations, actions)
+    rows = np.arange(len(observations))
+    if before_termination is not None:
+        if before_termination < 1:
+            raise ValueError(f"before_termination must be at least 1 step, got {before_termination}")
+        rows = rows[steps_to_termination(buffer) <= before_termination]
+    if n_samples is not None and n_samples < len(rows):
+        rows = np.sort(seeded_rng(seed, "dataset-pairs").choice(rows, n_samples, replace=False))
+    return StateActionSet(name, observations[rows], actions[rows])
+
+
+def steps_to_termination(buffer: OfflineReplayBuffer) -> np.ndarray:
+    """
+    :param buffer: A dataset
+    :return: For every transition, the steps to its episode's terminal transition (1 on it), ``inf`` in an
+        episode that is truncated rather than terminated; shape (n,)
+    """
+    lengths = buffer.stats.episode_lengths
+    ends = np.cumsum(lengths)
+    terminated = buffer.dones.cpu().numpy()[ends - 1, 0] > 0
+    steps = np.repeat(ends, lengths) - np.arange(int(ends[-1]))
+    return np.where(np.repeat(terminated, lengths), steps, np.inf)
 
 
 class QFunction:
@@ -148,19 +173,24 @@ class QFunction:
         :param actions: Actions within the action space's bounds, shape (n, action_dim)
         :return: The critic's inputs: transformed observations and actions rescaled to [-1, 1], on the model's device
         """
-        obs_shape, action_shape = self.model.observation_space.shape, self.model.action_space.shape
-        if observations.ndim != 2 or observations.shape[1:] != obs_shape:
-            raise ValueError(f"observations must have shape (n, *{obs_shape}) for this model, got {observations.shape}")
+        obs = self.model_observations(observations)
+        action_shape = self.model.action_space.shape
         if actions.shape != (len(observations), *action_shape):  # type: ignore[misc]
             raise ValueError(
                 f"actions must have shape ({len(observations)}, *{action_shape}) for this model, got {actions.shape}"
             )
         scaled = scale_actions(actions, self.model.action_space)  # type: ignore[arg-type]
-        device = self.model.device
-        return (
-            th.as_tensor(self.transforms.normalize_obs(observations), dtype=th.float32, device=device),
-            th.as_tensor(scaled, dtype=th.float32, device=device),
-        )
+        return obs, th.as_tensor(scaled, dtype=th.float32, device=self.model.device)
+
+    def model_observations(self, observations: np.ndarray) -> th.Tensor:
+        """
+        :param observations: Raw observations, shape (n, obs_dim)
+        :return: The observations transformed as in the model's dataset, on the model's device
+        """
+        obs_shape = self.model.observation_space.shape
+        if observations.ndim != 2 or observations.shape[1:] != obs_shape:
+            raise ValueError(f"observations must have shape (n, *{obs_shape}) for this model, got {observations.shape}")
+        return th.as_tensor(self.transforms.normalize_obs(observations), dtype=th.float32, device=self.model.device)
 
     @th.no_grad()
     def __call__(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
@@ -182,6 +212,17 @@ class QFunction:
         else:
             per_network = output
         return per_network.min(dim=1).values if self.reduce == "min" else per_network.mean(dim=1)
+
+    @th.no_grad()
+    def policy_actions(self, observations: np.ndarray) -> np.ndarray:
+        """
+        :param observations: Raw observations, shape (n, obs_dim)
+        :return: The model's deterministic (greedy) actions within the action space's bounds, shape (n, action_dim)
+        """
+        obs = self.model_observations(observations)
+        chunks = [self.model.policy._predict(chunk, deterministic=True) for chunk in obs.split(BATCH_SIZE)]
+        scaled = th.cat(chunks).clamp(-1.0, 1.0).cpu().numpy()
+        return unscale_actions(scaled, self.model.action_space)  # type: ignore[arg-type]
 
     @th.no_grad()
     def weights(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
@@ -338,13 +379,20 @@ def summary_table(table: pd.DataFrame) -> pd.DataFrame:
 
 def summary_markdown(summary: pd.DataFrame) -> str:
     """
-    :param summary: Output of :func:`summary_table`
-    :return: The table in markdown, one row per model and set
+    :param summary: A table indexed by (model, set) with an ``n`` column, such as the output of
+        :func:`summary_table`
+    :return: The table in markdown, one row per model and set: counts as integers, fractions to 3 significant
+        digits, the rest to 2 decimals
     """
-    header = ["model", "set", *SUMMARY_COLUMNS]
+    header = ["model", "set", *summary.columns]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for (model, set_name), row in summary.iterrows():
-        cells = [f"{int(row['n'])}"] + [f"{row[column]:.3g}" if column.startswith("frac") else f"{row[column]:.2f}"
-                                        for column in SUMMARY_COLUMNS[1:]]  # fmt: skip
+        cells = [_markdown_cell(column, row[column]) for column in summary.columns]
         lines.append(f"| {model} | {set_name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _markdown_cell(column: str, value: float) -> str:
+    if column == "n":
+        return f"{int(value)}"
+    return f"{value:.3g}" if column.startswith("frac") else f"{value:.2f}"
