@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cloudpickle
 import gymnasium as gym
 import numpy as np
 import pandas as pd
@@ -20,6 +21,8 @@ from sb3_rlad.analysis import (
     action_ranking_table,
     algorithm_class,
     dataset_pairs,
+    load_model,
+    load_qstar,
     pendulum_q_table,
     plot_pendulum_q,
     plot_tsne,
@@ -34,6 +37,7 @@ from sb3_rlad.analysis import (
 from sb3_rlad.analysis.__main__ import main
 from sb3_rlad.bc import BC
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
+from sb3_rlad.common.safe_load import UnsafeModelFileError
 from sb3_rlad.datasets import make_pendulum_dataset
 from sb3_rlad.rlad import score_weighting
 from sb3_rlad.rlad_sac import RLADSAC
@@ -254,6 +258,19 @@ def test_bad_models_and_inputs_are_refused(pendulum_buffer: OfflineReplayBuffer)
     assert algorithm_class("stable_baselines3.SAC") is SAC
 
 
+def test_sb3_zips_are_unpickled_only_when_trusted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    SAC("MlpPolicy", "Pendulum-v1", policy_kwargs=small_net(), seed=0, device="cpu").save(tmp_path / "sb3.zip")
+    path = tmp_path / "sb3.zip"
+    with monkeypatch.context() as patched:
+        patched.setattr(cloudpickle, "loads", lambda *_args, **_kwargs: pytest.fail("unpickled an untrusted zip"))
+        with pytest.raises(UnsafeModelFileError, match=r"Stable-Baselines3's SAC.load\(\), which unpickles"):
+            load_qstar(path)
+        with pytest.raises(UnsafeModelFileError, match="--trust-files"):
+            load_model("stable_baselines3.SAC", path)
+    assert load_qstar(path, trusted=True).observation_space.shape == (3,)
+    assert isinstance(load_model("stable_baselines3.SAC", path, trusted=True), SAC)
+
+
 def test_random_policy_pairs_stay_in_the_env(pendulum_buffer: OfflineReplayBuffer) -> None:
     pairs = random_policy_pairs(pendulum_buffer, 250, seed=3)
     assert len(pairs) == 400  # two whole 200-step episodes
@@ -355,7 +372,9 @@ def test_command_line(
     ood = ["--random-steps", "200", "--epochs", "1", "--mc-samples", "5", "--threshold-factor", "0.1"]
     dataset = ["--dataset", "sb3-rlad/pendulum/random-v0"]
     out = tmp_path / "out"
-    assert main(["qdiff", *dataset, "--models", *models, "--qstar", qstar, "--n-normal", "100",
+    assert main(["qrank", *dataset, "--models", *models, "--qstar", qstar, "-o", str(out)]) == 2
+    assert "SAC.load(), which unpickles the file" in capsys.readouterr().err and not out.exists()
+    assert main(["qdiff", *dataset, "--models", *models, "--qstar", qstar, "--trust-files", "--n-normal", "100",
                  *ood, "-o", str(out)]) == 0  # fmt: skip
     summary = pd.read_csv(out / "qdiff_summary.csv")
     n_ood = len(OODResult.load(out / "ood.npz").ood)
@@ -365,7 +384,8 @@ def test_command_line(
     }
     assert summary.set_index(["model", "set"]).loc[("sac", "D_ood"), "n"] == n_ood
     assert (out / "qdiff_weights.png").stat().st_size > 0 and (out / "qdiff_summary.md").read_text().startswith("| model")
-    assert main(["qrank", *dataset, "--models", *models, "--qstar", qstar, "--n-normal", "100", "-o", str(out)]) == 0
+    assert main(["qrank", *dataset, "--models", *models, "--qstar", qstar, "--trust-files", "--n-normal", "100",
+                 "-o", str(out)]) == 0  # fmt: skip
     ranking = pd.read_csv(out / "qrank.csv")  # Pendulum never terminates: D alone
     assert list(zip(ranking["model"], ranking["set"], strict=True)) == [("RLAD-SAC", "D"), ("sac", "D")]
     assert (ranking["n"] == 100).all() and ranking["rank_correlation"].between(-1, 1).all()
@@ -373,9 +393,7 @@ def test_command_line(
         main(["tsne", *dataset, "--ood", str(out / "ood.npz"), "--n-per-set", "50", "--perplexity", "5", "-o", str(out)]) == 0
     )
     assert len(pd.read_csv(out / "tsne.csv")) == 50 + min(50, n_ood)
-    assert (
-        main(["pendulum-q", "--qstar", str(tmp_path / "qstar.zip"), "--models", *models, "--points", "4", "-o", str(out)]) == 0
-    )
+    assert main(["pendulum-q", "--qstar", qstar, "--trust-files", "--models", *models, "--points", "4", "-o", str(out)]) == 0
     assert set(pd.read_csv(out / "pendulum_q.csv")["model"]) == {"online SAC (Q*)", "RLAD-SAC", "sac"}
     capsys.readouterr()
     assert main(["pendulum-q", "--models", "rlad_sac", "-o", str(out)]) == 2

@@ -4,16 +4,18 @@ Command line of the Q-value analysis (paper sections 5.1, 5.2 and A.3)::
     python -m sb3_rlad.analysis qstar --env Pendulum-v1 --steps 20000 --work-dir runs/qstar-pendulum [--seed 0]
     python -m sb3_rlad.analysis ood --dataset mini-d4rl/hopper/medium-v0 -o out/ [--random-steps 10000] \\
         [--threshold-factor 10] [--threshold-samples N] [--mc-samples 50] [--dropout 0.1] [--epochs N] [--seed 0]
-    python -m sb3_rlad.analysis qdiff --dataset mini-d4rl/hopper/medium-v0 --qstar hopper-sac.zip \\
+    python -m sb3_rlad.analysis qdiff --dataset mini-d4rl/hopper/medium-v0 --qstar hopper-sac.zip --trust-files \\
         --models RLAD-SAC=rlad_sac:run1/model.zip SAC=sac:run2/model.zip -o out/ [--ood out/ood.npz] [--n-normal 10000]
-    python -m sb3_rlad.analysis qrank --dataset mini-d4rl/walker2d/medium-v0 --qstar walker2d-sac.zip \\
+    python -m sb3_rlad.analysis qrank --dataset mini-d4rl/walker2d/medium-v0 --qstar walker2d-sac.zip --trust-files \\
         --models RLAD-SAC=rlad_sac:run1/model.zip -o out/ [--n-normal 10000] [--before-termination 30]
     python -m sb3_rlad.analysis tsne --dataset mini-d4rl/hopper/medium-v0 -o out/ [--ood out/ood.npz] [--n-per-set 1000]
-    python -m sb3_rlad.analysis pendulum-q --qstar pendulum-sac.zip --models RLAD-SAC=rlad_sac:run/model.zip -o out/
+    python -m sb3_rlad.analysis pendulum-q --qstar pendulum-sac.zip --trust-files \\
+        --models RLAD-SAC=rlad_sac:run/model.zip -o out/
 
 A model is ``[LABEL=]ALGO:PATH``: ALGO is a name of the train CLI (``rlad_sac``, ``sac``, ...) or a dotted
 class path (``sb3_rlad.cql.CQL``). ``qdiff`` and ``tsne`` extract ``D_ood`` (and write ``ood.npz``) unless
-``--ood`` names a file that ``ood`` wrote.
+``--ood`` names a file that ``ood`` wrote. The ``Q*`` proxy is an SB3 SAC zip, which SB3's ``load()`` unpickles:
+``--trust-files`` loads it, only for files you made or trust.
 """
 
 import argparse
@@ -89,6 +91,11 @@ def _parser() -> argparse.ArgumentParser:
     models = argparse.ArgumentParser(add_help=False)
     models.add_argument("--models", nargs="+", default=[], metavar="[LABEL=]ALGO:PATH", help="trained models")
     models.add_argument("--reduce", choices=["min", "mean"], default="min", help="over the critic's Q-networks (default min)")
+    models.add_argument(
+        "--trust-files",
+        action="store_true",
+        help="unpickle model zips that need it (SB3's own, such as the Q* proxy); only for files you trust",
+    )
     commands.add_parser("ood", parents=[common, dataset, ood], help="extract D_ood (autoencoder + MC dropout) into ood.npz")
     against_qstar = argparse.ArgumentParser(add_help=False)
     against_qstar.add_argument("--qstar", required=True, help="zip of the online SB3 SAC (Q* proxy)")
@@ -135,7 +142,7 @@ def _model_specs(specs: Sequence[str]) -> dict[str, tuple[str, str]]:
 
 def _q_functions(args: argparse.Namespace) -> dict[str, QFunction]:
     return {
-        label: QFunction(load_model(algo, path, args.device), args.reduce)
+        label: QFunction(load_model(algo, path, args.device, args.trust_files), args.reduce)
         for label, (algo, path) in _model_specs(args.models).items()
     }
 
@@ -175,7 +182,7 @@ def _qdiff(args: argparse.Namespace) -> None:
         raise ValueError("qdiff needs --models")
     buffer = _raw_dataset(args)
     sets = [dataset_pairs(buffer, args.n_normal, args.seed), _ood_set(args, buffer).ood]
-    q_star = QFunction(load_qstar(args.qstar, args.device), args.reduce)
+    q_star = QFunction(load_qstar(args.qstar, args.device, args.trust_files), args.reduce)
     table = q_difference_table(_q_functions(args), q_star, [pairs for pairs in sets if len(pairs) > 0], args.weights_from)
     output = Path(args.output)
     figure = plot_weight_q_difference(table, output / "qdiff_weights.png")
@@ -194,7 +201,7 @@ def _qrank(args: argparse.Namespace) -> None:
     if args.before_termination:
         name = f"D, <= {args.before_termination} steps before a termination"
         sets.append(dataset_pairs(buffer, args.n_normal, args.seed, name, before_termination=args.before_termination))
-    q_star = QFunction(load_qstar(args.qstar, args.device), args.reduce)
+    q_star = QFunction(load_qstar(args.qstar, args.device, args.trust_files), args.reduce)
     table = action_ranking_table(_q_functions(args), q_star, [pairs for pairs in sets if len(pairs) > 0])
     output = Path(args.output)
     write_text(output / "qrank.csv", table.to_csv())
@@ -212,7 +219,11 @@ def _tsne(args: argparse.Namespace) -> None:
 
 
 def _pendulum_q(args: argparse.Namespace) -> None:
-    q_functions = {} if args.qstar is None else {QSTAR_LABEL: QFunction(load_qstar(args.qstar, args.device), args.reduce)}
+    q_functions = (
+        {}
+        if args.qstar is None
+        else {QSTAR_LABEL: QFunction(load_qstar(args.qstar, args.device, args.trust_files), args.reduce)}
+    )
     q_functions.update(_q_functions(args))
     if not q_functions:
         raise ValueError("pendulum-q needs --models or --qstar")

@@ -12,7 +12,7 @@ import importlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -21,13 +21,16 @@ from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
+from sb3_rlad.common.safe_load import TRUSTED_ADVICE, UnsafeModelFileError
 from sb3_rlad.datasets.online import OnlineRun, OnlineRunConfig
 from sb3_rlad.datasets.writing import seeded_rng
 from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo.algos import ALGOS
 
 Reduction = Literal["min", "mean"]
+SelfAlgorithm = TypeVar("SelfAlgorithm", bound=BaseAlgorithm)
 # Pairs per forward pass of a critic
 BATCH_SIZE = 65_536
 SUMMARY_COLUMNS = [
@@ -260,27 +263,42 @@ def algorithm_class(algo: str) -> type[BaseAlgorithm]:
     return cls
 
 
-def load_model(algo: str, path: str | Path, device: str = "cpu") -> BaseAlgorithm:
+def load_model(algo: str, path: str | Path, device: str = "cpu", trusted: bool = False) -> BaseAlgorithm:
     """
     :param algo: See :func:`algorithm_class`
     :param path: The model's zip (an RLAD model needs its ``.detector.pt`` next to it)
     :param device: Torch device
+    :param trusted: Unpickle the zip's objects: needed for a zip that sb3-rlad did not write and for a class from
+        outside sb3-rlad (SB3's own ``load()`` always unpickles); only for files you trust
     :return: The model, without dataset or env
     """
     if not Path(path).is_file():
         raise FileNotFoundError(f"No model file {path}")
-    return algorithm_class(algo).load(path, device=device)
+    cls = algorithm_class(algo)
+    if issubclass(cls, OfflineAlgorithm):
+        return cls.load(path, device=device, trusted=trusted)
+    return _load_pickled(cls, path, device, trusted)
 
 
-def load_qstar(path: str | Path, device: str = "cpu") -> SAC:
+def load_qstar(path: str | Path, device: str = "cpu", trusted: bool = False) -> SAC:
     """
     :param path: Zip of an online SB3 SAC agent (for instance one that :func:`train_qstar` wrote)
     :param device: Torch device
+    :param trusted: Must be True: SB3's ``SAC.load()`` unpickles the zip, so only load files you trust
     :return: The agent, whose critic is the ``Q*`` proxy
     """
     if not Path(path).is_file():
         raise FileNotFoundError(f"No Q* proxy file {path}")
-    return SAC.load(path, device=device)
+    return _load_pickled(SAC, path, device, trusted)
+
+
+def _load_pickled(cls: type[SelfAlgorithm], path: str | Path, device: str, trusted: bool) -> SelfAlgorithm:
+    if not trusted:
+        raise UnsafeModelFileError(
+            f"{path} would be loaded by Stable-Baselines3's {cls.__name__}.load(), which unpickles the file (runs code "
+            f"stored in it): {TRUSTED_ADVICE}"
+        )
+    return cls.load(path, device=device)
 
 
 def train_qstar(
