@@ -234,6 +234,12 @@ def test_a_finished_run_with_other_evaluation_settings_is_not_reused(tmp_path: P
     assert find_run(tmp_path / "sac", SLUG, hyperparams, arguments={"eval_freq": 100, "eval_episodes": 2}) == folder
     assert find_run(tmp_path / "sac", SLUG, hyperparams, arguments={"eval_freq": 100, "eval_episodes": 10}) is None
     assert find_run(tmp_path / "sac", SLUG, {**hyperparams, "seed": 1}) is None
+    # Run files that hold no mapping (a crash, a stranger's folder) are other runs, not an AttributeError
+    (folder / "args.yml").write_text("- eval_freq\n- 100\n")
+    assert find_run(tmp_path / "sac", SLUG, hyperparams, arguments={"eval_freq": 100}) is None
+    assert find_run(tmp_path / "sac", SLUG, hyperparams) == folder
+    (folder / "config.yml").write_text("just text\n")
+    assert find_run(tmp_path / "sac", SLUG, hyperparams) is None
 
 
 def test_a_run_another_invocation_finished_or_is_running_is_not_run_again(

@@ -166,10 +166,9 @@ def same_config(folder: Path, hyperparams: dict[str, Any]) -> bool:
         when ``hyperparams`` hold it at the algorithm's default: an argument added to the algorithm since the run
         started, whose default keeps the earlier behaviour, does not make finished runs look different
     """
-    path = folder / CONFIG_FILE
-    if not path.is_file():
+    stored = _run_file(folder / CONFIG_FILE)
+    if stored is None:
         return False
-    stored = load_yaml(path)
     current = _as_written(hyperparams)
     defaults = _written_defaults(folder.parent.name)
     added = {key for key in current.keys() - stored.keys() if key in defaults and defaults[key] == current[key]}
@@ -219,8 +218,7 @@ def logged_datasets(log_folder: Path) -> list[str]:
     found = set()
     for path in log_folder.glob(f"*/*/{ARGS_FILE}"):
         if not path.parent.name.endswith(PARTIAL_SUFFIX):
-            arguments = load_yaml(path)
-            env = arguments.get("env") if isinstance(arguments, dict) else None
+            env = (_run_file(path) or {}).get("env")
             if isinstance(env, str):
                 found.add(env)
     return sorted(found)
@@ -230,9 +228,14 @@ def same_arguments(folder: Path, arguments: dict[str, Any]) -> bool:
     """:return: Whether the run in ``folder`` was started with these command-line argument values"""
     if not arguments:
         return True
-    path = folder / ARGS_FILE
-    saved = load_yaml(path) if path.is_file() else {}
+    saved = _run_file(folder / ARGS_FILE) or {}
     return all(saved.get(key) == value for key, value in arguments.items())
+
+
+def _run_file(path: Path) -> dict[str, Any] | None:
+    """:return: The mapping in a run's ``config.yml`` / ``args.yml``; None when the file is missing or holds no mapping"""
+    content = load_yaml(path) if path.is_file() else None
+    return content if isinstance(content, dict) else None
 
 
 def checkpoints(folder: Path) -> dict[int, Path]:
