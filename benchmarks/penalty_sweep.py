@@ -78,6 +78,12 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
         "rlad_sac",
         [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.01", NORMALIZED],
     ),
+    # A strong pull to the behaviour density with little entropy in the targets: on walker2d-medium the density's own
+    # mode, used as a policy, scores like BC, and its critic ranks actions no better than chance
+    "sac_actor1_ent0.01_normalized": (
+        "rlad_sac",
+        [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.01", NORMALIZED],
+    ),
     # The behaviour density fitted until its validation likelihood stops improving (at most 100 epochs) instead of
     # its default budget of about 5,000 gradient steps
     "sac_actor0.1_ent0.05_normalized_fit100": ("rlad_sac", [*RECOMMENDED, "detector_fit_kwargs:dict(epochs=100)"]),
@@ -100,6 +106,7 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     "td3_actor0.1": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0"]),
     # The recommended setting's penalty and standardized observations on the deterministic host (no entropy term)
     "td3_actor0.1_normalized": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", NORMALIZED]),
+    "td3_actor1_normalized": ("rlad_td3", [*DENSITY, "actor_penalty:1", "target_penalty:0", NORMALIZED]),
     "td3_actor0.3": ("rlad_td3", [*DENSITY, "actor_penalty:0.3", "target_penalty:0"]),
     "td3_actor1": ("rlad_td3", [*DENSITY, "actor_penalty:1", "target_penalty:0"]),
     "td3_actor0.1_target0.03": ("rlad_td3", [*DENSITY, "actor_penalty:0.1", "target_penalty:0.03"]),
