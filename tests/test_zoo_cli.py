@@ -144,7 +144,19 @@ def test_the_recommended_setting_takes_the_stronger_penalty_on_hopper_only() -> 
         different = {name for name in default if name not in hopper_only and hopper[name] != default[name]}
         assert not different
     assert (default["actor_penalty"], default["detector_best_episodes"]) == (0.1, 1.0)
-    assert resolve_hyperparams("rlad_sac", "mini-d4rl/walker2d/medium-v0")["actor_penalty"] == 0.1
+    assert resolve_hyperparams("rlad_sac", "mini-d4rl/halfcheetah/medium-v0")["actor_penalty"] == 0.1
+
+
+def test_the_recommended_setting_takes_the_stronger_penalty_and_less_entropy_on_walker2d() -> None:
+    """The walker2d entries of rlad_sac share one setting, which differs from the default in the penalty and the
+    entropy coefficient alone."""
+    default = resolve_hyperparams("rlad_sac", "default")
+    walker_only = ("dataset", "actor_penalty", "ent_coef")
+    for key in ("mini-d4rl/walker2d/medium-v0", "mini-d4rl/walker2d/medium-replay-v0", "mini-d4rl/walker2d/medium-expert-v0"):
+        walker = resolve_hyperparams("rlad_sac", key)
+        assert (walker["actor_penalty"], walker["ent_coef"]) == (1.0, 0.01)
+        assert not {name for name in default if name not in walker_only and walker[name] != default[name]}
+    assert default["ent_coef"] == 0.05
 
 
 def test_the_recommended_setting_lightens_the_penalties_online_on_halfcheetah_only() -> None:

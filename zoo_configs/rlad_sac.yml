@@ -11,9 +11,10 @@
 # - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
 #   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
 # One setting for every dataset family (no per-dataset search): the hopper datasets take a stronger actor penalty
-# and a density of their better episodes (measured better on all three; docs: benchmarks page), the halfcheetah
-# ones lighter penalties when fine-tuned (measured on medium-replay; docs: fine-tuning page), every other entry
-# differs from 'default' only in its dataset.
+# and a density of their better episodes (measured better on all three; docs: benchmarks page), the walker2d ones a
+# stronger actor penalty and a smaller entropy coefficient (measured on medium and medium-replay; docs: benchmarks
+# page), the halfcheetah ones lighter penalties when fine-tuned (measured on medium-replay; docs: fine-tuning page),
+# every other entry differs from 'default' only in its dataset.
 
 default: &rlad-sac-defaults
   # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
@@ -58,12 +59,20 @@ mini-d4rl/hopper/medium-expert-v0:
   <<: *rlad-sac-hopper
   dataset: [mini-d4rl/hopper/medium-v0, mini-d4rl/hopper/expert-v0]
 
-mini-d4rl/walker2d/medium-v0:
+# Walker2d: lambda = 1 and ent_coef = 0.01. On walker2d-medium the critic ranks the policy's actions against the
+# data's no better than chance (python -m sb3_rlad.analysis qrank) while the behaviour density's own mode, used as a
+# policy, scores like BC: the stronger pull holds the policy at the density, and the smaller entropy coefficient
+# keeps alpha log pi of the narrower policy (about 3 per step at 0.05, more than walker2d's reward) out of the
+# bootstrapped values (measured on walker2d-medium and -medium-replay: docs' benchmarks page).
+# For other Walker2d data: -params actor_penalty:1.0 ent_coef:0.01
+mini-d4rl/walker2d/medium-v0: &rlad-sac-walker2d
   <<: *rlad-sac-defaults
+  actor_penalty: 1.0
+  ent_coef: 0.01
 mini-d4rl/walker2d/medium-replay-v0:
-  <<: *rlad-sac-defaults
+  <<: *rlad-sac-walker2d
 mini-d4rl/walker2d/medium-expert-v0:
-  <<: *rlad-sac-defaults
+  <<: *rlad-sac-walker2d
   dataset: [mini-d4rl/walker2d/medium-v0, mini-d4rl/walker2d/expert-v0]
 
 # HalfCheetah, fine-tuning: no penalty on the agent's own transitions, and the dataset rows' penalty decayed to 0 over
