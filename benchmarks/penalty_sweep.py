@@ -84,6 +84,11 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
         "rlad_sac",
         [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.01", NORMALIZED],
     ),
+    # The strong pull with little entropy on the density of the best half of the episodes
+    "sac_actor1_ent0.01_normalized_best0.5": (
+        "rlad_sac",
+        [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:0.01", NORMALIZED, "detector_best_episodes:0.5"],
+    ),
     # The behaviour density fitted until its validation likelihood stops improving (at most 100 epochs) instead of
     # its default budget of about 5,000 gradient steps
     "sac_actor0.1_ent0.05_normalized_fit100": ("rlad_sac", [*RECOMMENDED, "detector_fit_kwargs:dict(epochs=100)"]),

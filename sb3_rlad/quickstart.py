@@ -66,7 +66,8 @@ def run(n_steps: int, seed: int, eval_episodes: int, detector_epochs: int | None
     for name, kwargs in VARIANTS.items():
         start = time.perf_counter()
         fit_kwargs = {} if detector_epochs is None else {"epochs": detector_epochs}
-        model = RLADSAC("MlpPolicy", dataset=buffer, seed=seed, verbose=verbose, detector_fit_kwargs=fit_kwargs, **kwargs)
+        settings: dict[str, Any] = {"seed": seed, "verbose": verbose, "setting": "paper", "detector_fit_kwargs": fit_kwargs}
+        model = RLADSAC("MlpPolicy", dataset=buffer, **settings, **kwargs)
         model.learn(n_steps)
         env = Monitor(buffer.make_env())
         env.reset(seed=seed)

@@ -9,6 +9,7 @@ import torch as th
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.detectors import DeepSVDD
+from sb3_rlad.rlad import RLADMixin
 
 # A detector small and quick enough for tests, and how to fit it
 SMALL_SVDD: dict[str, Any] = {"hidden_sizes": (16,), "rep_dim": 4}
@@ -99,4 +100,9 @@ def policy_error(model: Any, target: np.ndarray) -> float:
 
 def make(algo: type, dataset: OfflineReplayBuffer, env: gym.Env | None = None, **kwargs: Any) -> Any:
     settings = {"batch_size": 256, "learning_rate": 1e-3, "seed": 0, "device": "cpu", "policy_kwargs": small_net()}
-    return algo("MlpPolicy", env or Bandit(), dataset=dataset, **(settings | kwargs))
+    return algo("MlpPolicy", env or Bandit(), dataset=dataset, **(settings | paper_setting(algo) | kwargs))
+
+
+def paper_setting(algo: type) -> dict[str, Any]:
+    """The RLAD paper's setting for an RLAD class (the terms the tests leave out, as they were written for it)."""
+    return {"setting": "paper"} if issubclass(algo, RLADMixin) else {}

@@ -29,6 +29,7 @@ from helpers import (
     RecordingDetector,
     StepCounter,
     bandit_dataset,
+    paper_setting,
     policy_error,
     small_net,
 )
@@ -42,6 +43,7 @@ def small_bear(**extra: Any) -> dict[str, Any]:
 def make(algo: type[BEAR], dataset: OfflineReplayBuffer, env: Any = None, **kwargs: Any) -> Any:
     settings = {"batch_size": 64, "learning_rate": 1e-3, "actor_learning_rate": 1e-3, "vae_learning_rate": 1e-3,
                 "warmup_steps": 50, "n_target_samples": 4, "mmd_sigma": 1.0, **kwargs}  # fmt: skip
+    settings = paper_setting(algo) | settings
     return algo("MlpPolicy", env or Bandit(), dataset=dataset, seed=0, device="cpu", policy_kwargs=small_bear(), **settings)
 
 

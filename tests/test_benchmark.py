@@ -25,7 +25,12 @@ import scores
 
 SLUG = "sb3-rlad-pendulum-random-v0"
 TINY = {"n_timesteps": 1000, "policy": "MlpPolicy", "batch_size": 64, "policy_kwargs": {"net_arch": [32, 32]}}
-TINY_RLAD = {**TINY, "detector_kwargs": {"hidden_sizes": [16], "rep_dim": 4}, "detector_fit_kwargs": {"epochs": 1}}
+TINY_RLAD = {
+    **TINY,
+    "setting": "paper",
+    "detector_kwargs": {"hidden_sizes": [16], "rep_dim": 4},
+    "detector_fit_kwargs": {"epochs": 1},
+}
 
 
 @pytest.fixture

@@ -27,6 +27,7 @@ from helpers import (
     Bandit,
     RecordingDetector,
     StepCounter,
+    paper_setting,
     policy_error,
     small_net,
 )
@@ -61,7 +62,7 @@ def svdd(bandit: OfflineReplayBuffer) -> DeepSVDD:
 def make(algo: type[CQL] | type[RLADCQL], dataset: OfflineReplayBuffer, **kwargs: Any) -> Any:
     settings: dict[str, Any] = {"batch_size": 64, "learning_rate": 1e-3, "actor_learning_rate": 1e-3, "cql_n_actions": 4,
                                 "seed": 0, "device": "cpu", "policy_kwargs": small_net(), **kwargs}  # fmt: skip
-    return algo("MlpPolicy", Bandit(), dataset=dataset, **settings)
+    return algo("MlpPolicy", Bandit(), dataset=dataset, **(paper_setting(algo) | settings))
 
 
 def parameters(model: Any) -> list[th.Tensor]:

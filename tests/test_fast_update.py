@@ -47,6 +47,7 @@ def svdd(pendulum: OfflineReplayBuffer) -> DeepSVDD:
 
 
 def make_rlad(buffer: OfflineReplayBuffer, **kwargs: Any) -> RLADSAC:
+    kwargs.setdefault("setting", "paper")
     return RLADSAC("MlpPolicy", dataset=buffer, batch_size=64, seed=0, device="cpu", policy_kwargs=small_net(), **kwargs)
 
 

@@ -42,9 +42,9 @@ from helpers import ACTION_SPACE, OBS_SPACE, Bandit, bandit_dataset, current_uma
 
 def test_a_file_named_like_a_detector_does_not_replace_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "deep_svdd").write_text("not a detector")
+    (tmp_path / "action_density").write_text("not a detector")
     model = RLADSAC("MlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.5, n=100), device="cpu", policy_kwargs=small_net())
-    assert model.detector_name == "deep_svdd" and model.detector is None
+    assert model.detector_name == "action_density" and model.detector is None
 
 
 def test_a_dataset_without_an_env_says_how_to_give_one() -> None:

@@ -364,15 +364,18 @@ class TestTransformsAndEnv:
         assert iql.transforms.reward_scale == pytest.approx(40.0)
         np.testing.assert_allclose(iql.rewards.numpy().ravel(), np.arange(10) * 40.0)
 
-    def test_transforms_round_trip_and_wrap_env(self) -> None:
+    def test_transforms_round_trip_and_the_env_emits_its_own_observations(self) -> None:
         buffer = make_array_buffer(n=50, normalize_observations=True)
         restored = DatasetTransforms.from_dict(buffer.transforms.to_dict())
         np.testing.assert_array_equal(restored.obs_mean, buffer.transforms.obs_mean)
-        env = buffer.make_env()
-        obs, _ = env.reset(seed=0)
+        obs, _ = buffer.make_env().reset(seed=0)
         raw_obs, _ = gym.make("Pendulum-v1").reset(seed=0)
-        np.testing.assert_allclose(obs, restored.normalize_obs(raw_obs), rtol=1e-6)
-        assert env.observation_space.contains(obs)
+        np.testing.assert_array_equal(obs, raw_obs)
+        # Standardizing an env observation rounds as the dataset's rows were
+        shifted = buffer.stats.obs_mean[None] + np.float32(1.0)
+        mean, std = buffer.transforms.obs_mean, buffer.transforms.obs_std
+        assert mean is not None and std is not None
+        np.testing.assert_array_equal(buffer.transforms.normalize_obs(shifted.astype(np.float64)), (shifted - mean) / std)
 
     def test_check_env(self) -> None:
         buffer = make_array_buffer()

@@ -58,6 +58,7 @@ def svdd(pendulum: OfflineReplayBuffer) -> DeepSVDD:
 
 def make_rlad(name: str, buffer: OfflineReplayBuffer, **kwargs: Any) -> Any:
     algorithm = ALGORITHMS[name]
+    kwargs.setdefault("setting", "paper")
     return algorithm.rlad("MlpPolicy", dataset=buffer, batch_size=64, seed=0, device="cpu",
                           policy_kwargs=algorithm_net(name), **algorithm.kwargs, **kwargs)  # fmt: skip
 

@@ -12,11 +12,14 @@ from sb3_rlad import evaluate, train
 from sb3_rlad.common.overrides import ConfigError, parse_value
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.rlad import RLADMixin
+from sb3_rlad.rlad.setting import terminal_share
 from sb3_rlad.rlad_sac import RLADSAC
 from sb3_rlad.zoo import experiment
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.config import ZOO_CONFIGS, resolve_hyperparams, save_yaml
+from sb3_rlad.zoo.config import RUN_KEYS, ZOO_CONFIGS, model_kwargs, read_entry, resolve_hyperparams, save_yaml
 from sb3_rlad.zoo.runs import find_run, list_runs
+
+from helpers import Bandit, bandit_dataset
 
 SLUG = "sb3-rlad-pendulum-random-v0"
 TINY: dict[str, Any] = {
@@ -24,6 +27,7 @@ TINY: dict[str, Any] = {
     "policy": "MlpPolicy",
     "batch_size": 64,
     "policy_kwargs": "dict(net_arch=[32, 32])",
+    "setting": "paper",
     "detector_kwargs": {"hidden_sizes": [16], "rep_dim": 4},
     "detector_fit_kwargs": {"epochs": 1},
 }
@@ -119,69 +123,63 @@ def test_zoo_configs_cover_the_paper_tasks(algo: str) -> None:
 
 
 RLAD_HOSTS = ("rlad_sac", "rlad_td3", "rlad_tqc", "rlad_crossq", "rlad_cql", "rlad_bear")
+# What a zoo entry may not set for one dataset or family alone
+RLAD_TERMS = (
+    "setting", "detector", "detector_kwargs", "detector_fit_kwargs", "detector_best_episodes", "weight_fn", "w_max",
+    "calibration", "actor_weighting", "actor_penalty", "actor_penalty_floor", "target_penalty", "target_penalty_clip",
+    "normalize_observations", "ent_coef", "finetune_kwargs", "dataset_kwargs",
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("algo", [*RLAD_HOSTS, "rlad_sac_paper", "spot", "sac_rnd"])
+def test_no_zoo_entry_differs_from_default_in_an_rlad_term(algo: str) -> None:
+    default = resolve_hyperparams(algo, "default")
+    for key in yaml.safe_load((ZOO_CONFIGS / f"{algo}.yml").read_text()):
+        entry = resolve_hyperparams(algo, key)
+        different = {term: entry[term] for term in RLAD_TERMS if term in entry and entry[term] != default[term]}
+        assert not different, f"{algo} {key}"
 
 
 @pytest.mark.parametrize("algo", RLAD_HOSTS)
-def test_every_rlad_host_defaults_to_the_score_as_an_actor_penalty(algo: str) -> None:
-    """The hosts' entries are the recommended form (a behaviour density's score as an actor penalty, no loss
-    weights); the paper's weights-only form is rlad_sac_paper's."""
-    for key in ("default", *PAPER_TASKS):
-        hyperparams = resolve_hyperparams(algo, key)
-        assert hyperparams["detector"] == "action_density" and hyperparams["detector_kwargs"] == {"atanh_actions": True}
-        assert hyperparams["weight_fn"] == "none" and hyperparams["actor_penalty"] > 0, key
-    paper = resolve_hyperparams("rlad_sac_paper", "default")
-    assert paper["weight_fn"] != "none" and paper["actor_penalty"] == paper["target_penalty"] == 0
+def test_the_plain_constructor_builds_the_zoo_default(algo: str) -> None:
+    """Every RLAD term of the zoo's default entry is the class's own default; RLADSAC's host values are SB3's SAC
+    defaults too, so that its plain constructor is the zoo's entry whole (the other hosts' zoo entries take the D4RL
+    protocol's learning rate and networks where SB3's online defaults differ)."""
+    dataset = bandit_dataset(noise=0.3, n=300)
+    hyperparams = resolve_hyperparams(algo, "default")
+    zoo = ALGOS[algo](env=Bandit(), dataset=dataset, device="cpu", seed=0, **model_kwargs(hyperparams))
+    plain = ALGOS[algo]("MlpPolicy", Bandit(), dataset=dataset, device="cpu", seed=0)
+    compared = set(RLAD_TERMS) - {"finetune_kwargs", "dataset_kwargs"}
+    if algo == "rlad_sac":
+        compared |= {key for key in read_entry(algo, "default") if key not in (*RUN_KEYS, "policy", "policy_kwargs")}
+        assert str(plain.policy) == str(zoo.policy)  # the same networks (SAC's default net_arch is [256, 256])
+    for name in compared:
+        if hasattr(zoo, name):
+            assert getattr(plain, name) == getattr(zoo, name), name
+    assert plain.dataset.transforms.to_dict() == zoo.dataset.transforms.to_dict()
 
 
-def test_the_recommended_setting_takes_the_stronger_penalty_on_hopper_only() -> None:
-    """The hopper entries of rlad_sac share one setting, which differs from the default in the penalty and the
-    detector's episodes alone."""
-    default = resolve_hyperparams("rlad_sac", "default")
-    hopper_only = ("dataset", "actor_penalty", "detector_best_episodes")
-    for key in ("mini-d4rl/hopper/medium-v0", "mini-d4rl/hopper/medium-replay-v0", "mini-d4rl/hopper/medium-expert-v0"):
-        hopper = resolve_hyperparams("rlad_sac", key)
-        assert (hopper["actor_penalty"], hopper["detector_best_episodes"]) == (1.0, 0.5)
-        different = {name for name in default if name not in hopper_only and hopper[name] != default[name]}
-        assert not different
-    assert (default["actor_penalty"], default["detector_best_episodes"]) == (0.1, 1.0)
-    assert resolve_hyperparams("rlad_sac", "mini-d4rl/halfcheetah/medium-v0")["actor_penalty"] == 0.1
-
-
-def test_the_recommended_setting_takes_the_stronger_penalty_and_less_entropy_on_walker2d() -> None:
-    """The walker2d entries of rlad_sac share one setting, which differs from the default in the penalty and the
-    entropy coefficient alone."""
-    default = resolve_hyperparams("rlad_sac", "default")
-    walker_only = ("dataset", "actor_penalty", "ent_coef")
-    for key in ("mini-d4rl/walker2d/medium-v0", "mini-d4rl/walker2d/medium-replay-v0", "mini-d4rl/walker2d/medium-expert-v0"):
-        walker = resolve_hyperparams("rlad_sac", key)
-        assert (walker["actor_penalty"], walker["ent_coef"]) == (1.0, 0.01)
-        assert not {name for name in default if name not in walker_only and walker[name] != default[name]}
-    assert default["ent_coef"] == 0.05
-
-
-def test_the_recommended_setting_lightens_the_penalties_online_on_halfcheetah_only() -> None:
-    """The halfcheetah entries of rlad_sac spare the online transitions and decay the penalties when fine-tuned, and
-    are the default entry offline."""
-    finetuning = {"finetune_steps": 30_000}
-    default = resolve_hyperparams("rlad_sac", "default", overrides=finetuning)
-    keys = (
-        "mini-d4rl/halfcheetah/medium-v0",
-        "mini-d4rl/halfcheetah/medium-replay-v0",
-        "mini-d4rl/halfcheetah/medium-expert-v0",
-    )
-    for key in keys:
-        halfcheetah = resolve_hyperparams("rlad_sac", key, overrides=finetuning)
-        assert halfcheetah["finetune_kwargs"] == {**default["finetune_kwargs"], "penalty_decay_steps": 30_000,
-                                                  "online_penalty_scale": 0}  # fmt: skip
-        different = {
-            name for name in default if name not in ("dataset", "finetune_kwargs") and halfcheetah[name] != default[name]
-        }
-        assert not different
-        offline = resolve_hyperparams("rlad_sac", key)
-        assert "finetune_kwargs" not in offline and offline["actor_penalty"] == default["actor_penalty"]
-    walker = resolve_hyperparams("rlad_sac", "mini-d4rl/walker2d/medium-v0", overrides=finetuning)
-    assert walker["finetune_kwargs"] == default["finetune_kwargs"]
-    assert default["finetune_kwargs"]["penalty_decay_steps"] == 0 and "online_penalty_scale" not in default["finetune_kwargs"]
+def test_the_recommended_setting_reads_the_share_of_terminations() -> None:
+    """Data whose episodes mostly end in a termination get the strong pull and the small entropy coefficient."""
+    falls, time_limits = bandit_dataset(noise=0.3, n=300), bandit_dataset(noise=0.3, n=300, terminal=False)
+    assert terminal_share(falls.stats) == 1.0 and terminal_share(time_limits.stats) == 0.0
+    strong, light = (RLADSAC("MlpPolicy", Bandit(), dataset=data, device="cpu") for data in (falls, time_limits))
+    assert (strong.actor_penalty, strong.ent_coef, light.actor_penalty, light.ent_coef) == (1.0, 0.01, 0.1, 0.05)
+    for model in (strong, light):
+        assert (model.detector_name, model.detector_kwargs, model.weight_fn) == (
+            "action_density",
+            {"atanh_actions": True},
+            "none",
+        )
+        assert model.detector_best_episodes == 0.5 and model.dataset.transforms.obs_mean is not None
+    # Given values win; the paper's setting is the weights-only form on raw observations
+    given = RLADSAC("MlpPolicy", Bandit(), dataset=falls, device="cpu", actor_penalty=0.3, ent_coef="auto")
+    assert (given.actor_penalty, given.ent_coef) == (0.3, "auto")
+    paper = RLADSAC("MlpPolicy", Bandit(), dataset=falls, device="cpu", setting="paper")
+    assert (paper.detector_name, paper.weight_fn, paper.actor_penalty, paper.ent_coef) == ("deep_svdd", None, 0.0, "auto")
+    assert paper.detector_best_episodes == 1.0 and paper.dataset.transforms.obs_mean is None
+    with pytest.raises(ValueError, match="setting must be one of recommended, paper, got 'best'"):
+        RLADSAC("MlpPolicy", Bandit(), dataset=falls, device="cpu", setting="best")  # type: ignore[arg-type]
 
 
 def test_train_writes_a_complete_run_and_evaluate_reads_it(conf: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

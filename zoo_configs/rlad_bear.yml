@@ -41,16 +41,8 @@ default: &rlad-bear-defaults
   lagrange_init: 1.0
   warmup_steps: 40000
   vae_kl_weight: 0.5
-  # The recommended RLAD setting of SAC, carried over (not measured on this host: BEAR's actor follows the critic
-  # only after warmup_steps, beyond the benchmarks' 30,000-step budget): the detector's score as an actor penalty on
-  # the policy-improvement term, on a behaviour density of atanh(a), without loss weights. BEAR's own MMD constraint
-  # stays. The paper's weights-only form (Deep SVDD, 1/score capped at 1): -params detector:deep_svdd
-  # "detector_kwargs:dict()" weight_fn:inverse w_max:1.0 actor_penalty:0
-  detector: action_density
-  detector_kwargs: "dict(atanh_actions=True)"
-  weight_fn: 'none'
-  actor_penalty: 0.1
   policy_kwargs: "dict(net_arch=[256, 256], n_critics=2, vae_net_arch=[750, 750], n_eval_samples=100)"
+  # The RLAD terms: the class's defaults, the recommended setting (one rule for every dataset; docs: the RLAD page)
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.

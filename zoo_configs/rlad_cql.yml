@@ -37,16 +37,7 @@ default: &rlad-cql-defaults
   policy_kwargs: "dict(net_arch=[256, 256])"
   dataset_kwargs:
     normalize_observations: true
-  # The recommended RLAD setting (benchmarks/penalty_sweep.py --settings cql_actor0.1_ent0.05; docs: the RLADCQL
-  # page): the detector's score as an actor penalty, on a behaviour density of atanh(a), without loss weights, and a
-  # fixed entropy coefficient (CQL's learned one falls without the penalty and rises at its optimizer's largest rate
-  # with it). The paper's weights-only form: -params detector:deep_svdd "detector_kwargs:dict()" weight_fn:inverse
-  # w_max:1.0 actor_penalty:0 ent_coef:auto
-  detector: action_density
-  detector_kwargs: "dict(atanh_actions=True)"
-  weight_fn: 'none'
-  actor_penalty: 0.1
-  ent_coef: 0.05
+  # The RLAD terms: the class's defaults, the recommended setting (one rule for every dataset; docs: the RLAD page)
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.

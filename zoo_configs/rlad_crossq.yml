@@ -22,18 +22,7 @@ default: &rlad-crossq-defaults
   learning_rate: !!float 1e-3
   batch_size: 256
   gamma: 0.99
-  # The recommended RLAD setting of SAC, carried over (not swept on this host; benchmarks/penalty_sweep.py): the
-  # detector's score as an actor penalty, on a behaviour density of atanh(a), without loss weights, and a fixed
-  # entropy coefficient (a learned one grows without bound once the penalty holds the policy narrower than SAC's
-  # target entropy, and the critic's values follow it down), and observations standardized with the dataset's
-  # mean and std. The paper's weights-only form: --algo rlad_sac_paper.
-  detector: action_density
-  detector_kwargs: "dict(atanh_actions=True)"
-  weight_fn: 'none'
-  actor_penalty: 0.1
-  ent_coef: 0.05
-  dataset_kwargs:
-    normalize_observations: true
+  # The RLAD terms: the class's defaults, the recommended setting (one rule for every dataset; docs: the RLAD page)
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.

@@ -23,12 +23,7 @@ default: &rlad-td3-defaults
   gamma: 0.99
   tau: 0.005
   policy_kwargs: "dict(net_arch=[256, 256])"
-  # The recommended RLAD setting on TD3 (benchmarks/penalty_sweep.py): the detector's score as an actor penalty
-  # (SPOT's form: the Q term over its batch mean |Q|), on a behaviour density of atanh(a), without loss weights
-  detector: action_density
-  detector_kwargs: "dict(atanh_actions=True)"
-  weight_fn: 'none'
-  actor_penalty: 0.1
+  # The RLAD terms: the class's defaults, the recommended setting (one rule for every dataset; docs: the RLAD page)
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.

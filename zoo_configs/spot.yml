@@ -14,6 +14,8 @@
 # Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset.
 
 default: &spot-defaults
+  # The terms left out take the paper's setting (RLAD's loss weights form), not RLADSAC's recommended one
+  setting: paper
   # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
   # environment step from the first step; the penalties keep their strength
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1, penalty_decay_steps=0)"

@@ -226,7 +226,7 @@ def random_policy_pairs(buffer: OfflineReplayBuffer, n_steps: int, seed: int = 0
     :param n_steps: Minimum number of steps of the uniform-random policy (rounded up to whole episodes)
     :param seed: Seed of the resets and the actions
     :param name: Name of the set
-    :return: The (s, a) pairs it visited, in the env's own units
+    :return: The (s, a) pairs it visited: observations as the buffer holds them, actions in the env's own units
     """
     if n_steps < 1:
         raise ValueError(f"n_steps must be at least 1, got {n_steps}")
@@ -235,7 +235,8 @@ def random_policy_pairs(buffer: OfflineReplayBuffer, n_steps: int, seed: int = 0
         episodes = collect_random_episodes(env, n_steps, seed)
     finally:
         env.close()
-    observations = np.concatenate([episode.observations[:-1] for episode in episodes]).astype(np.float32)
+    observations = buffer.transforms.normalize_obs(np.concatenate([episode.observations[:-1] for episode in episodes]))
+    observations = observations.astype(np.float32)
     actions = np.concatenate([episode.actions for episode in episodes]).astype(np.float32)
     return StateActionSet(name, observations, actions)
 

@@ -12,7 +12,7 @@ import importlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, TypeVar
+from typing import Literal
 
 import numpy as np
 import pandas as pd
@@ -23,14 +23,13 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
-from sb3_rlad.common.safe_load import TRUSTED_ADVICE, UnsafeModelFileError
+from sb3_rlad.common.safe_load import load_pickled
 from sb3_rlad.datasets.online import OnlineRun, OnlineRunConfig
 from sb3_rlad.datasets.writing import seeded_rng
 from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo.algos import ALGOS
 
 Reduction = Literal["min", "mean"]
-SelfAlgorithm = TypeVar("SelfAlgorithm", bound=BaseAlgorithm)
 # Pairs per forward pass of a critic
 BATCH_SIZE = 65_536
 SUMMARY_COLUMNS = [
@@ -277,7 +276,7 @@ def load_model(algo: str, path: str | Path, device: str = "cpu", trusted: bool =
     cls = algorithm_class(algo)
     if issubclass(cls, OfflineAlgorithm):
         return cls.load(path, device=device, trusted=trusted)
-    return _load_pickled(cls, path, device, trusted)
+    return load_pickled(cls, path, device, trusted)
 
 
 def load_qstar(path: str | Path, device: str = "cpu", trusted: bool = False) -> SAC:
@@ -289,16 +288,7 @@ def load_qstar(path: str | Path, device: str = "cpu", trusted: bool = False) -> 
     """
     if not Path(path).is_file():
         raise FileNotFoundError(f"No Q* proxy file {path}")
-    return _load_pickled(SAC, path, device, trusted)
-
-
-def _load_pickled(cls: type[SelfAlgorithm], path: str | Path, device: str, trusted: bool) -> SelfAlgorithm:
-    if not trusted:
-        raise UnsafeModelFileError(
-            f"{path} would be loaded by Stable-Baselines3's {cls.__name__}.load(), which unpickles the file (runs code "
-            f"stored in it): {TRUSTED_ADVICE}"
-        )
-    return cls.load(path, device=device)
+    return load_pickled(SAC, path, device, trusted)
 
 
 def train_qstar(

@@ -1,4 +1,4 @@
-"""Reading offline datasets (Minari, D4RL HDF5, arrays) into checked chunks of transitions."""
+"""Reading offline datasets (Minari, D4RL HDF5, arrays, SB3 replay buffers) into checked chunks of transitions."""
 
 import json
 import os
@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
 from minari.storage.datasets_root_dir import get_dataset_path
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.preprocessing import is_image_space
 
 from sb3_rlad.common.reference_scores import D4RL_GYMNASIUM_ENVS, ReferenceScores, d4rl_reference_scores, env_family
@@ -46,6 +47,8 @@ class DataSource:
     action_space: spaces.Box
     env_spec: EnvSpec | str | None
     reference_scores: ReferenceScores | None
+    # The actions are SB3's, rescaled to [-1, 1] already (a replay buffer's), not in the action space's units
+    scaled_actions: bool = False
 
 
 # Loading
@@ -304,6 +307,8 @@ def check_compatible(sources: Sequence[DataSource]) -> DataSource:
         first_env, other_env = spec_id(first.env_spec), spec_id(other.env_spec)
         if first_env and other_env and first_env != other_env:
             raise ValueError(f"Cannot concatenate {first.name} (env {first_env}) and {other.name} (env {other_env})")
+        if other.scaled_actions != first.scaled_actions:
+            raise ValueError(f"Cannot concatenate {first.name} and {other.name}: one holds scaled actions, the other not")
         if first.reference_scores and other.reference_scores and first.reference_scores[:2] != other.reference_scores[:2]:
             raise ValueError(
                 f"Cannot concatenate {first.name} (reference scores {first.reference_scores[:2]}) and "
@@ -345,3 +350,48 @@ def fill_columns(data: np.ndarray, chunks: Sequence[TransitionChunk], columns: t
         episode_ends[end - 1] = True
         row = end
     return episode_ends
+
+
+def sb3_transitions(buffer: ReplayBuffer) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    The transitions an SB3 replay buffer holds, oldest first, one env's after another; the last transition of each
+    env's stream ends its episode (a truncation: it keeps bootstrapping) when the env had not finished it.
+
+    :param buffer: The replay buffer
+    :return: Observations, next observations, actions (as stored: in [-1, 1]), rewards, terminations, truncations
+    :raise ValueError: For a buffer that is not a plain ``ReplayBuffer`` of Box spaces, or that holds nothing
+    """
+    name = type(buffer).__name__
+    if not isinstance(buffer, ReplayBuffer) or not isinstance(buffer.observation_space, spaces.Box):
+        raise ValueError(
+            f"from_sb3: {name} with observations {getattr(buffer, 'observation_space', None)} cannot be loaded: it takes "
+            "an SB3 ReplayBuffer of Box observations (flatten Dict observations before collecting)"
+        )
+    if not isinstance(buffer.action_space, spaces.Box):
+        raise ValueError(f"from_sb3: the buffer's actions {buffer.action_space} are not a Box")
+    if buffer.optimize_memory_usage:
+        raise ValueError(
+            "from_sb3: a buffer with optimize_memory_usage=True overwrites the observation of its oldest transition: "
+            "collect with optimize_memory_usage=False"
+        )
+    size = buffer.buffer_size if buffer.full else buffer.pos
+    if size == 0:
+        raise ValueError("from_sb3: the replay buffer holds no transition")
+    order = (np.arange(size) + (buffer.pos if buffer.full else 0)) % buffer.buffer_size
+
+    def by_env(array: np.ndarray) -> np.ndarray:
+        """(size, n_envs, ...) in time order -> (n_envs * size, ...), env after env"""
+        return np.swapaxes(array[order], 0, 1).reshape(buffer.n_envs * size, *array.shape[2:])
+
+    dones = by_env(buffer.dones).astype(bool)
+    timeouts = by_env(buffer.timeouts).astype(bool) if buffer.handle_timeout_termination else np.zeros_like(dones)
+    truncations = dones & timeouts
+    truncations[size - 1 :: size] |= ~dones[size - 1 :: size]
+    return (
+        by_env(buffer.observations),
+        by_env(buffer.next_observations),
+        by_env(buffer.actions),
+        by_env(buffer.rewards),
+        dones & ~timeouts,
+        truncations,
+    )

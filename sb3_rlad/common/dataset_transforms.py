@@ -1,9 +1,9 @@
 """The statistics of an offline dataset and the transforms applied to it once, when it is loaded."""
 
+import warnings
 from dataclasses import dataclass
 from typing import Any, Literal, TypedDict
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -30,7 +30,7 @@ class TransformOptions(TypedDict, total=False):
 @dataclass(frozen=True)
 class DatasetTransforms:
     """
-    The transforms a model was trained with, to apply again to the observations of an evaluation env.
+    The transforms a model was trained with: its ``predict()`` applies them to the environment's own observations.
 
     :param obs_mean: Subtracted from observations (None: observations are left as they are)
     :param obs_std: Divides centred observations
@@ -46,23 +46,11 @@ class DatasetTransforms:
     def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
         """
         :param obs: Raw observations, shape (..., obs_dim)
-        :return: The observations the model was trained on
+        :return: The observations the model was trained on (in float32, rounded as the dataset's were)
         """
         if self.obs_mean is None or self.obs_std is None:
             return obs
-        return ((obs - self.obs_mean) / self.obs_std).astype(np.float32)
-
-    def wrap_env(self, env: gym.Env) -> gym.Env:
-        """
-        :param env: An environment emitting raw (flat) observations
-        :return: The env emitting normalized observations (``env`` itself when there is nothing to do)
-        """
-        if self.obs_mean is None:
-            return env
-        obs_space = env.observation_space
-        assert isinstance(obs_space, spaces.Box)
-        normalized_space = spaces.Box(-np.inf, np.inf, obs_space.shape, np.float32)
-        return gym.wrappers.TransformObservation(env, self.normalize_obs, normalized_space)
+        return (np.asarray(obs, dtype=np.float32) - self.obs_mean) / self.obs_std
 
     def to_dict(self) -> dict[str, Any]:
         """:return: The transforms as JSON-compatible primitives (lists and floats)"""
@@ -182,23 +170,51 @@ def make_transforms(
     return DatasetTransforms(stats.obs_mean, stats.obs_std + np.float32(obs_epsilon), float(reward_scale), float(reward_bias))
 
 
-def scale_actions(actions: np.ndarray, action_space: spaces.Box, dataset_name: str) -> None:
+def scale_actions(actions: np.ndarray, action_space: spaces.Box, dataset_name: str, scaled: bool = False) -> None:
     """
     Rescale ``actions`` in place from the (bounded) action space to [-1, 1], SB3's ``scale_action``, after checking
     that they lie in it (within float32 rounding): a policy trained on them could never reproduce the others.
+
+    :param actions: The dataset's actions
+    :param action_space: Their space
+    :param dataset_name: Name of the dataset, for the messages
+    :param scaled: The actions are in [-1, 1] already (an SB3 replay buffer's): checked there, left as they are
     """
     low, high = action_space.low, action_space.high
+    bounded = bool(np.all(np.isfinite(low)) and np.all(np.isfinite(high)))
+    in_units = not (bounded and not (np.all(low == -1.0) and np.all(high == 1.0)))
+    if scaled:
+        low, high = -np.ones_like(low), np.ones_like(high)
     tolerance = 1e-5 * np.maximum(1.0, np.where(np.isfinite(high - low), high - low, 1.0))
     outside = (actions < low - tolerance) | (actions > high + tolerance)
     if outside.any():
         row, column = np.argwhere(outside)[0]
-        raise ValueError(
-            f"Dataset {dataset_name}: {int(outside.sum())} actions lie outside the action space [{low[column]:g}, "
-            f"{high[column]:g}], the first at row {row}, column {column}: {actions[row, column]:g}"
+        cause = (
+            "scaled actions must lie in [-1, 1]: are they in the action space's units (action_units='env')?"
+            if scaled
+            else "are they another space's actions, or unclipped ones?"
         )
-    bounded = np.all(np.isfinite(low)) and np.all(np.isfinite(high))
-    if bounded and not (np.all(low == -1.0) and np.all(high == 1.0)):
-        actions[:] = 2.0 * (actions - low) / (high - low) - 1.0
+        raise ValueError(
+            f"Dataset {dataset_name}: {int(outside.sum())} actions lie outside [{low[column]:g}, {high[column]:g}], the "
+            f"first at row {row}, column {column}: {actions[row, column]:g}; {cause}"
+        )
+    if scaled or in_units:
+        return
+    if len(actions) > 1 and np.abs(actions).max() <= 1.0 < np.minimum(np.abs(low), np.abs(high)).min():
+        warnings.warn(
+            f"Dataset {dataset_name}: every action lies in [-1, 1] but the action space is {describe_bounds(low, high)}: "
+            "if they are SB3's scaled actions (a replay buffer's), pass action_units='scaled' (or use from_sb3())",
+            UserWarning,
+            stacklevel=3,
+        )
+    actions[:] = 2.0 * (actions - low) / (high - low) - 1.0
+
+
+def describe_bounds(low: np.ndarray, high: np.ndarray) -> str:
+    """:return: ``[low, high]`` of a box whose dimensions share their bounds, else the per-dimension bounds"""
+    if np.all(low == low.flat[0]) and np.all(high == high.flat[0]):
+        return f"[{low.flat[0]:g}, {high.flat[0]:g}]"
+    return f"[{low.tolist()}, {high.tolist()}]"
 
 
 def apply_transforms(data: np.ndarray, transforms: DatasetTransforms, obs_dim: int) -> None:

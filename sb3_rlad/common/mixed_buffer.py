@@ -34,7 +34,7 @@ class MixedReplayBuffer(ReplayBuffer):
     device, without host round trips. It follows SB3's ``ReplayBuffer`` semantics: actions arrive rescaled to
     [-1, 1], a transition that ends an episode by a time limit (``TimeLimit.truncated``) keeps bootstrapping, and
     the oldest transitions are overwritten once ``buffer_size`` is reached. Rewards get the dataset's reward
-    transform (its observations' transform is the env wrapper's, :meth:`OfflineReplayBuffer.make_env`).
+    transform and its observations' standardization, as the dataset's own rows did.
 
     :param dataset: The offline data
     :param buffer_size: Capacity of the online part, in transitions
@@ -84,8 +84,8 @@ class MixedReplayBuffer(ReplayBuffer):
         rewards = np.asarray(reward, dtype=np.float64).reshape(n_envs) * transforms.reward_scale + transforms.reward_bias
         rows = np.concatenate(
             [
-                np.asarray(obs).reshape(n_envs, -1),
-                np.asarray(next_obs).reshape(n_envs, -1),
+                transforms.normalize_obs(np.asarray(obs).reshape(n_envs, -1)),
+                transforms.normalize_obs(np.asarray(next_obs).reshape(n_envs, -1)),
                 np.asarray(action).reshape(n_envs, -1),
                 rewards[:, None],
                 terminations[:, None],

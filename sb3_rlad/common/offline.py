@@ -9,6 +9,8 @@ from typing import Any, ClassVar, Literal, TypeAlias, TypeVar
 import minari
 import numpy as np
 import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -29,12 +31,12 @@ from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step,
 from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
-from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
 from sb3_rlad.common.safe_load import LITERALS_KEY, check_saved_algorithm, literal_objects, safe_custom_objects
 from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.common.validation import check_sizes, is_finite_number, is_share, is_whole_number
 
-DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | Sequence[str | minari.MinariDataset]
+DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | ReplayBuffer | Sequence[str | minari.MinariDataset]
 CompileSetting: TypeAlias = bool | Literal["auto"]
 SelfOfflineAlgorithm = TypeVar("SelfOfflineAlgorithm", bound="OfflineAlgorithm")
 
@@ -53,12 +55,15 @@ class DivergenceError(RuntimeError):
 
 def as_offline_buffer(dataset: DatasetLike, device: Any = "auto") -> OfflineReplayBuffer:
     """
-    :param dataset: An ``OfflineReplayBuffer``, or Minari id(s) / dataset(s) to load into one
+    :param dataset: An ``OfflineReplayBuffer``, an SB3 ``ReplayBuffer`` (:meth:`OfflineReplayBuffer.from_sb3`), or
+        Minari id(s) / dataset(s) to load into one
     :param device: Device of a buffer that has to be loaded
     :return: The buffer
     """
     if isinstance(dataset, OfflineReplayBuffer):
         return dataset
+    if isinstance(dataset, ReplayBuffer):
+        return OfflineReplayBuffer.from_sb3(dataset, device=device)
     return OfflineReplayBuffer.from_minari(dataset, device=device)
 
 
@@ -236,6 +241,33 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if not isinstance(buffer, OfflineReplayBuffer):
             raise ValueError(f"This {type(self).__name__} has no dataset: pass dataset= to load() or call set_dataset()")
         return buffer
+
+    @property
+    def observation_transforms(self) -> DatasetTransforms:
+        """:return: The dataset's transforms, which :meth:`predict` applies to the environment's observations"""
+        return DatasetTransforms.from_dict(getattr(self, "dataset_transforms", None) or {})
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        SB3's ``predict()`` on the environment's own observations: the dataset's observation standardization, part
+        of the saved model, is applied first, so the loaded model acts on ``gym.make(env_id)`` as it does on the
+        dataset's env. The action is in the environment's units.
+
+        :param observation: The environment's observation(s)
+        :param state: The last hidden states (recurrent policies)
+        :param episode_start: The episode starts (recurrent policies)
+        :param deterministic: Return the deterministic action
+        :return: The action(s) and the next hidden state
+        """
+        if isinstance(observation, np.ndarray | list):
+            observation = self.observation_transforms.normalize_obs(np.asarray(observation))
+        return self.policy.predict(observation, state, episode_start, deterministic)
 
     # The training loop
 
@@ -688,6 +720,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         check_saved_algorithm(cls, path)
         if not trusted:
             custom_objects = {**safe_custom_objects(cls, path), **(custom_objects or {})}
+            _accept_env_observation_space(custom_objects, env)
         model = super().load(path, env=env, device=device, custom_objects=custom_objects, **kwargs)
         if buffer is not None:
             model.set_dataset(buffer)
@@ -695,12 +728,23 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
 
 
 def _dataset_env(buffer: OfflineReplayBuffer, env: GymEnv | str | None) -> GymEnv:
-    """The env to build a model with: the dataset's own by default, with the dataset's transforms."""
+    """The env to build a model with: the dataset's own by default (the model applies the dataset's transforms)."""
     if env is None:
         return buffer.make_env()
     if isinstance(env, str):
-        return buffer.make_env() if env == buffer.env_id else buffer.transforms.wrap_env(make_env(env))
+        return buffer.make_env() if env == buffer.env_id else make_env(env)
     return env
+
+
+def _accept_env_observation_space(objects: dict[str, Any], env: GymEnv | None) -> None:
+    """
+    Let a zip whose observation space is the standardized one (sb3-rlad before its models standardized
+    observations themselves) load with the environment's own space of the same shape.
+    """
+    saved = objects.get("observation_space")
+    env_space = None if env is None else env.observation_space
+    if isinstance(saved, spaces.Box) and isinstance(env_space, spaces.Box) and saved.shape == env_space.shape:
+        objects["observation_space"] = env_space
 
 
 def _check_host_arguments(kwargs: dict[str, Any]) -> None:

@@ -1,8 +1,10 @@
 """A replay buffer that holds a whole offline dataset as torch tensors."""
 
+import copy
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium as gym
 import minari
@@ -28,6 +30,7 @@ from sb3_rlad.common.dataset_loading import (
     load_minari,
     minari_source,
     same_box,
+    sb3_transitions,
 )
 from sb3_rlad.common.dataset_transforms import (
     DatasetStatistics,
@@ -100,7 +103,8 @@ class OfflineReplayBuffer(ReplayBuffer):
         self.stats = compute_statistics(data, episode_ends, self._columns)
         self.transforms = make_transforms(self.stats, **transforms)
         apply_transforms(data, self.transforms, obs_dim)
-        scale_actions(data[:, 2 * obs_dim : 2 * obs_dim + action_dim], self.action_space, self.dataset_name)
+        actions = data[:, 2 * obs_dim : 2 * obs_dim + action_dim]
+        scale_actions(actions, self.action_space, self.dataset_name, scaled=first.scaled_actions)
         self._data = th.from_numpy(data).to(self.device)
 
     # Constructors
@@ -174,13 +178,15 @@ class OfflineReplayBuffer(ReplayBuffer):
         env_id: str | None = None,
         reference_scores: ReferenceScores | None = None,
         device: th.device | str = "auto",
+        action_units: Literal["env", "scaled"] = "env",
         **transforms: Unpack[TransformOptions],
     ) -> Self:
         """
         Build a buffer from per-transition arrays; episodes end where ``terminations | truncations``.
 
         :param observations: Shape (n, obs_dim)
-        :param actions: Shape (n, action_dim)
+        :param actions: Shape (n, action_dim), in the units of ``action_space`` (what the env takes), unless
+            ``action_units="scaled"``
         :param rewards: Shape (n,)
         :param next_observations: Shape (n, obs_dim)
         :param terminations: Shape (n,), true where the episode reached a terminal state
@@ -190,9 +196,13 @@ class OfflineReplayBuffer(ReplayBuffer):
         :param env_id: Gymnasium env of the data, if any
         :param reference_scores: Reference returns for normalized scores, if any
         :param device: PyTorch device of the tensors
+        :param action_units: ``"env"`` (the action space's units; rescaled to [-1, 1] here) or ``"scaled"`` (in
+            [-1, 1] already, as SB3's replay buffers hold them: kept as they are)
         :param transforms: Optional transforms, see :class:`TransformOptions`
         :return: The buffer
         """
+        if action_units not in ("env", "scaled"):
+            raise ValueError(f"action_units must be 'env' or 'scaled', got {action_units!r}")
         chunk = TransitionChunk(
             np.asarray(observations),
             np.asarray(next_observations),
@@ -204,8 +214,47 @@ class OfflineReplayBuffer(ReplayBuffer):
         )
         obs_space, act_space = check_spaces("arrays", observation_space, action_space)
         check_chunk(chunk, obs_space, act_space)
-        source = DataSource("arrays", [chunk], obs_space, act_space, env_id, reference_scores)
+        source = DataSource("arrays", [chunk], obs_space, act_space, env_id, reference_scores, action_units == "scaled")
         return cls([source], device, **transforms)
+
+    @classmethod
+    def from_sb3(
+        cls,
+        buffer: ReplayBuffer,
+        env_id: str | None = None,
+        reference_scores: ReferenceScores | None = None,
+        device: th.device | str = "auto",
+        **transforms: Unpack[TransformOptions],
+    ) -> Self:
+        """
+        The transitions of an SB3 replay buffer (``model.replay_buffer``, or one that ``load_replay_buffer()``
+        restored), oldest first, each env's in turn. Its actions are SB3's, in [-1, 1] already, and stay as they
+        are; with ``handle_timeout_termination`` its timeouts become truncations (they keep bootstrapping), without
+        it every done is a termination, as SB3 trained on it.
+
+        :param buffer: An SB3 ``ReplayBuffer`` with a Box observation space
+        :param env_id: Gymnasium env of the data, if any (the model's env otherwise)
+        :param reference_scores: Reference returns for normalized scores, if any
+        :param device: PyTorch device of the tensors
+        :param transforms: Optional transforms, see :class:`TransformOptions`
+        :return: The buffer
+        """
+        observations, next_observations, actions, rewards, terminations, truncations = sb3_transitions(buffer)
+        return cls.from_arrays(
+            observations=observations,
+            actions=actions,
+            rewards=rewards,
+            next_observations=next_observations,
+            terminations=terminations,
+            truncations=truncations,
+            observation_space=buffer.observation_space,  # type: ignore[arg-type]
+            action_space=buffer.action_space,  # type: ignore[arg-type]
+            env_id=env_id,
+            reference_scores=reference_scores,
+            device=device,
+            action_units="scaled",
+            **transforms,
+        )
 
     # Data access
 
@@ -236,6 +285,25 @@ class OfflineReplayBuffer(ReplayBuffer):
     def dones(self) -> th.Tensor:  # type: ignore[override]
         """:return: 1.0 where the transition ends in a terminal state, shape (n, 1)"""
         return self._split(self._data)[4]
+
+    def standardized(self, obs_epsilon: float = 1e-3) -> "OfflineReplayBuffer":
+        """
+        The same dataset with standardized observations, as ``normalize_observations=True`` at loading gives it.
+
+        :param obs_epsilon: Added to the std before dividing
+        :return: A new buffer (this one when its observations are standardized already)
+        """
+        if self.transforms.obs_mean is not None:
+            return self
+        standardizing = make_transforms(self.stats, normalize_observations=True, obs_epsilon=obs_epsilon)
+        data = self._data.cpu().numpy().copy()
+        apply_transforms(data, DatasetTransforms(standardizing.obs_mean, standardizing.obs_std), self._columns[0])
+        buffer = copy.copy(self)
+        buffer._data = th.from_numpy(data).to(self.device)
+        buffer.transforms = dataclasses.replace(
+            self.transforms, obs_mean=standardizing.obs_mean, obs_std=standardizing.obs_std
+        )
+        return buffer
 
     def best_episodes(self, fraction: float) -> th.Tensor:
         """
@@ -301,7 +369,8 @@ class OfflineReplayBuffer(ReplayBuffer):
 
     def make_env(self, **kwargs: Any) -> gym.Env:
         """
-        Make the dataset's env, emitting the observations the buffer holds (flattened, normalized).
+        Make the dataset's env: its own observations (flattened where the data's are) and actions, which a model
+        trained on the dataset takes as they are (its ``predict()`` applies the dataset's transforms).
 
         :param kwargs: Passed to ``gym.make``
         :return: The environment
@@ -313,7 +382,7 @@ class OfflineReplayBuffer(ReplayBuffer):
         env = make_env(self.env_spec, trust_spec=self.trust_env_spec, **kwargs)
         if not isinstance(env.observation_space, spaces.Box) or env.observation_space.shape != self.obs_shape:
             env = gym.wrappers.FlattenObservation(env)
-        return self.transforms.wrap_env(env)
+        return env
 
     def check_env(self, env: gym.Env | VecEnv) -> None:
         """

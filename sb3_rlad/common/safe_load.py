@@ -16,7 +16,7 @@ import os
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from gymnasium import spaces
@@ -32,6 +32,8 @@ RUNTIME_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_
 # Where the classes of a literal policy_kwargs may come from
 CLASS_MODULES = ("torch.nn", "torch.optim")
 BOX_DTYPES = ("float16", "float32", "float64", "int8", "int16", "int32", "int64", "uint8")
+
+SelfAlgorithm = TypeVar("SelfAlgorithm", bound=BaseAlgorithm)
 
 
 class UnsafeModelFileError(ValueError):
@@ -77,6 +79,25 @@ def literal_objects(model: BaseAlgorithm) -> dict[str, Any]:
     if policy_kwargs is not None:
         literals["policy_kwargs"] = policy_kwargs
     return literals
+
+
+def load_pickled(cls: type[SelfAlgorithm], path: str | Path, device: str, trusted: bool) -> SelfAlgorithm:
+    """
+    Load a zip with SB3's own ``load()``, which unpickles it: only when the caller says the file is trusted.
+
+    :param cls: The SB3 algorithm class
+    :param path: The model's zip
+    :param device: Torch device
+    :param trusted: Must be True
+    :return: The model
+    :raise UnsafeModelFileError: When ``trusted`` is False
+    """
+    if not trusted:
+        raise UnsafeModelFileError(
+            f"{path} would be loaded by Stable-Baselines3's {cls.__name__}.load(), which unpickles the file (runs code "
+            f"stored in it): {TRUSTED_ADVICE}"
+        )
+    return cls.load(path, device=device)
 
 
 def check_saved_algorithm(algorithm: type[BaseAlgorithm], path: Any) -> None:

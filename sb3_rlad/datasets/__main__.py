@@ -4,6 +4,8 @@ Command line of the dataset builder::
     python -m sb3_rlad.datasets make pendulum [--steps 50000] [--seed 0] [--overwrite]
     python -m sb3_rlad.datasets make --env Hopper-v5 --levels random,medium --online-steps 200000 \\
         --dataset-steps 100000 --namespace mini-d4rl --work-dir runs/hopper [--seed 0] [--overwrite]
+    python -m sb3_rlad.datasets make --env Hopper-v5 --policy agent.zip --noise 0.3 --name noisy \\
+        --dataset-steps 100000 --namespace heldout --trust-files [--seed 0] [--overwrite]
     python -m sb3_rlad.datasets list
 """
 
@@ -15,7 +17,10 @@ import minari
 from minari.storage.datasets_root_dir import get_dataset_path
 
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.safe_load import UnsafeModelFileError
 from sb3_rlad.datasets.d4rl_protocol import LEVELS, build_d4rl_datasets
+from sb3_rlad.datasets.d4rl_protocol import dataset_id as level_dataset_id
+from sb3_rlad.datasets.from_policy import build_policy_dataset
 from sb3_rlad.datasets.pendulum import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.datasets.writing import dataset_exists
 
@@ -37,9 +42,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.preset == "pendulum":
             dataset_ids = [_make_pendulum(args)]
+        elif args.policy is not None:
+            dataset_ids = [_make_from_policy(parser, args)]
         else:
             dataset_ids = [dataset.spec.dataset_id for dataset in _make_d4rl(parser, args).values()]
-    except (ValueError, FileExistsError) as error:
+    except (ValueError, FileExistsError, UnsafeModelFileError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     for dataset_id in dataset_ids:
@@ -64,6 +71,10 @@ def _parser() -> argparse.ArgumentParser:
     make.add_argument("--eval-freq", type=int, default=10_000, help="online steps between evaluations (default 10000)")
     make.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
     make.add_argument("--learning-starts", type=int, default=10_000, help="SAC warm-up steps (default 10000)")
+    make.add_argument("--policy", help="an SB3 SAC zip: a dataset of its actions (with --env, --dataset-steps)")
+    make.add_argument("--noise", type=float, default=0.0, help="--policy: Gaussian action noise std, in half ranges")
+    make.add_argument("--name", default="policy", help="--policy: the dataset's name, <namespace>/<env>/<name>-v0")
+    make.add_argument("--trust-files", action="store_true", help="--policy: unpickle the zip (SB3's SAC.load())")
     commands.add_parser("list", help="list the local Minari datasets")
     return parser
 
@@ -93,6 +104,17 @@ def _make_d4rl(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dic
         overwrite=args.overwrite,
         verbose=1,
     )
+
+
+def _make_from_policy(parser: argparse.ArgumentParser, args: argparse.Namespace) -> str:
+    if args.dataset_steps is None:
+        parser.error("make --policy needs --dataset-steps")
+    new_id = level_dataset_id(args.namespace, args.env, args.name)
+    dataset = build_policy_dataset(
+        args.policy, args.env, new_id, args.dataset_steps, args.noise, args.seed, args.trust_files, args.overwrite
+    )
+    print(f"wrote {new_id}: {dataset.total_episodes} episodes, {dataset.total_steps} steps")
+    return new_id
 
 
 def _describe(dataset_id: str) -> None:

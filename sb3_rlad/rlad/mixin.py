@@ -1,20 +1,30 @@
 """RLAD: an anomaly detector's score keeps an offline learner near its data, as loss weights and penalties."""
 
+import inspect
 import os
 import warnings
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar
 
 import torch as th
 
 from sb3_rlad.common.files import file_sha256
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
-from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.offline import OfflineAlgorithm, as_offline_buffer
+from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.validation import is_finite_number, is_share, is_whole_number
 from sb3_rlad.detectors import BaseDetector, DetectorFileError, load_detector, make_detector
 from sb3_rlad.detectors.inputs import DetectorData
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY, registered_detector
+from sb3_rlad.rlad.setting import (
+    RECOMMENDED_DETECTOR,
+    RECOMMENDED_DETECTOR_KWARGS,
+    SETTING_TERMS,
+    SETTINGS,
+    Setting,
+    recommended_terms,
+)
 from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
 
 ActorWeighting = Literal["next", "current", "none"]
@@ -53,59 +63,107 @@ class RLADMixin(OfflineAlgorithm):
     that typical pairs are not rewarded (it only pushes values down where the data has no support), and above at
     ``c`` so that one wildly anomalous a' cannot dominate a target; the actor penalty is not clipped above, so its
     gradient keeps pulling far-off actions back, and below only at ``actor_penalty_floor`` (unbounded, it also
-    draws the policy towards the density's mode). With ``actor_penalty = target_penalty = 0`` (the default) the
-    update is the paper's, bit for bit.
+    draws the policy towards the density's mode). With ``actor_penalty = target_penalty = 0`` the update is the
+    paper's, bit for bit.
+
+    An argument left out takes the value of ``setting``: ``"recommended"`` (the default, the zoo's ``default:``
+    entry) is a behaviour density of atanh(a) fitted on the better half of the episodes, its score as an actor
+    penalty without loss weights, standardized observations, and an actor penalty and fixed entropy coefficient
+    that follow the share of the dataset's episodes ending in a termination
+    (:func:`~sb3_rlad.rlad.setting.recommended_terms`); ``"paper"`` is the RLAD paper's form: Deep SVDD and its
+    loss weights bounded by 1, no penalty, raw observations, the host's own entropy coefficient.
 
     Put it first in the bases of an offline algorithm (``class RLADSAC(RLADMixin, OfflineSAC)``): the host's
     update calls :meth:`bootstrap_terms` and :meth:`actor_objective`, which this mixin fills in. A detector
     given by name is fitted on the dataset before the first update. ``save()`` writes the detector next to the
     zip (``model.detector.pt``), never into it.
 
+    :param setting: ``"recommended"`` or ``"paper"``: the values of the arguments left out (see above)
     :param detector: A registered detector name (fitted on the dataset at the start of ``learn()``),
-        a fitted detector, or the path of a ``.pt`` detector file
-    :param detector_kwargs: Hyperparameters of a detector given by name
+        a fitted detector, or the path of a ``.pt`` detector file; None: the setting's (``action_density``,
+        ``deep_svdd``)
+    :param detector_kwargs: Hyperparameters of a detector given by name; None: ``atanh_actions=True`` for the
+        recommended setting's ``action_density``, else the detector's defaults
     :param detector_fit_kwargs: ``fit()`` arguments of a detector given by name (epochs, batch_size, ...);
         the seed defaults to the model's
     :param detector_best_episodes: Share of the dataset's episodes, those with the highest returns, whose pairs a
         detector given by name is fitted on (1: every pair): the penalties then pull the policy towards the better
         behaviour of a mixture, while the critic learns from every transition. The refits of fine-tuning use
-        every pair
+        every pair; None: the setting's (0.5, 1) for a detector given by name, else 1
     :param weight_fn: ``"inverse"``, ``"sigmoid"``, ``"exp"``, ``"none"`` (no loss weights; the detector is still
-        used by a penalty) or a callable; None: the paper's choice for the detector (1/x for Deep SVDD, sigmoid(-x) for DAGMM)
+        used by a penalty) or a callable; None: the setting's (``"none"``; for the paper's setting the paper's choice
+        for the detector: 1/x for Deep SVDD, sigmoid(-x) for DAGMM)
     :param w_max: Upper bound on the weights (None: unbounded, with ``calibration="none"`` the paper's raw f)
     :param calibration: ``"auto"`` (the detector's own), ``"ratio"``, ``"zscore"`` or ``"none"``
     :param actor_weighting: Weights of the actor loss: ``"next"`` (the critic's weights w(s', a')),
         ``"current"`` (w(s, a~) with a~ ~ pi(s)) or ``"none"``
-    :param actor_penalty: lambda >= 0 of the actor penalty (0: none); needs a detector whose score is
-        differentiable (``detector.differentiable``)
+    :param actor_penalty: lambda >= 0 of the actor penalty (0: none), or ``"auto"``: the data's rule
+        (:func:`~sb3_rlad.rlad.setting.recommended_terms`); needs a detector whose score is differentiable
+        (``detector.differentiable``); None: the setting's (``"auto"``, 0)
     :param actor_penalty_floor: A lower bound of z in the actor penalty: actions more typical than it gain
         nothing more (0: no reward below the training median); None: unbounded
     :param target_penalty: beta >= 0 of the target penalty (0: none)
     :param target_penalty_clip: Upper bound c > 0 of the standardized score in the target penalty
+    :param normalize_observations: Standardize the dataset's observations with its mean and std (a copy of a given
+        buffer; ``predict()`` standardizes the environment's observations alike); None: the setting's (True, False)
+    :param ent_coef: The host's entropy coefficient (SAC, TQC, CrossQ, CQL, BEAR); None: the data's rule in the
+        recommended setting (:func:`~sb3_rlad.rlad.setting.recommended_terms`; BEAR keeps its own), else the host's
+        default
     :param kwargs: The host algorithm's arguments
     """
+
+    # Whether the recommended setting chooses the host's entropy coefficient from the data
+    entropy_from_data: ClassVar[bool] = True
 
     def __init__(
         self,
         policy: Any,
         env: Any = None,
         *,
-        detector: str | BaseDetector | os.PathLike = "deep_svdd",
+        setting: Setting = "recommended",
+        detector: str | BaseDetector | os.PathLike | None = None,
         detector_kwargs: dict[str, Any] | None = None,
         detector_fit_kwargs: dict[str, Any] | None = None,
-        detector_best_episodes: float = 1.0,
+        detector_best_episodes: float | None = None,
         weight_fn: str | WeightFunction | None = None,
         w_max: float | None = 1.0,
         calibration: str = "auto",
         actor_weighting: ActorWeighting = "next",
-        actor_penalty: float = 0.0,
+        actor_penalty: float | Literal["auto"] | None = None,
         actor_penalty_floor: float | None = None,
         target_penalty: float = 0.0,
         target_penalty_clip: float = 10.0,
+        normalize_observations: bool | None = None,
+        ent_coef: float | str | None = None,
         **kwargs: Any,
     ):
+        if setting not in SETTINGS:
+            raise ValueError(f"setting must be one of {', '.join(SETTINGS)}, got {setting!r}")
         if actor_weighting not in ("next", "current", "none"):
             raise ValueError(f"actor_weighting must be 'next', 'current' or 'none', got {actor_weighting!r}")
+        terms = SETTING_TERMS[setting]
+        self.setting = setting
+        if normalize_observations is None:
+            normalize_observations = terms.normalize_observations
+        self.normalize_observations = normalize_observations
+        if kwargs.get("dataset") is not None:
+            kwargs["dataset"] = self._setting_dataset(kwargs["dataset"], kwargs.get("device", "auto"))
+        data_terms = None if kwargs.get("dataset") is None else recommended_terms(kwargs["dataset"].stats)
+        if actor_penalty is None:
+            actor_penalty = "auto" if setting == "recommended" else 0.0
+        if actor_penalty == "auto":
+            # Without a dataset (SB3's load() builds the model so) the zip's value replaces it
+            actor_penalty = 0.0 if data_terms is None else data_terms.actor_penalty
+        if ent_coef is None and setting == "recommended" and self.entropy_from_data and data_terms is not None:
+            ent_coef = data_terms.ent_coef
+        if ent_coef is not None:
+            if not _host_takes(type(self), "ent_coef"):
+                raise ValueError(f"{type(self).__name__} has no entropy coefficient: ent_coef must be left out")
+            kwargs["ent_coef"] = ent_coef
+        detector = terms.detector if detector is None else detector
+        if detector_kwargs is None and setting == "recommended" and detector == RECOMMENDED_DETECTOR:
+            detector_kwargs = dict(RECOMMENDED_DETECTOR_KWARGS)
+        weight_fn = terms.weight_fn if weight_fn is None else weight_fn
         _check_penalties(actor_penalty, actor_penalty_floor, target_penalty, target_penalty_clip)
         self.actor_penalty = float(actor_penalty)
         self.actor_penalty_floor = None if actor_penalty_floor is None else float(actor_penalty_floor)
@@ -128,6 +186,8 @@ class RLADMixin(OfflineAlgorithm):
         self.detector_name = detector if isinstance(detector, str) and not _is_file(detector) else None
         self.detector_kwargs = detector_kwargs or {}
         self.detector_fit_kwargs = detector_fit_kwargs or {}
+        if detector_best_episodes is None:
+            detector_best_episodes = 1.0 if self.detector_name is None else terms.detector_best_episodes
         _check_best_episodes(detector_best_episodes, fitted_detector=self.detector_name is None)
         self.detector_best_episodes = float(detector_best_episodes)
         self.detector: BaseDetector | None = None
@@ -142,6 +202,11 @@ class RLADMixin(OfflineAlgorithm):
             except ValueError as error:
                 raise ValueError(f"detector_fit_kwargs: {error}") from error
         super().__init__(policy, env, **kwargs)
+
+    def _setting_dataset(self, dataset: Any, device: Any) -> OfflineReplayBuffer:
+        """The dataset as a buffer, its observations standardized if ``normalize_observations`` says so."""
+        buffer = as_offline_buffer(dataset, device)
+        return buffer.standardized() if self.normalize_observations else buffer
 
     @property
     def weights_losses(self) -> bool:
@@ -589,6 +654,12 @@ def _row_penalty_scales(batch_size: int, offline_rows: int, online_scale: float,
 def _is_file(value: str) -> bool:
     """:return: Whether a detector given as text is a file: a registered name never is (a file of that name aside)"""
     return value not in DETECTOR_REGISTRY and (value.endswith(".pt") or os.path.isfile(value))
+
+
+def _host_takes(cls: type, argument: str) -> bool:
+    """:return: Whether a class after :class:`RLADMixin` in ``cls``'s bases takes ``argument`` in its constructor"""
+    hosts = cls.__mro__[cls.__mro__.index(RLADMixin) + 1 :]
+    return any(argument in inspect.signature(vars(host)["__init__"]).parameters for host in hosts if "__init__" in vars(host))
 
 
 def _check_best_episodes(detector_best_episodes: float, fitted_detector: bool) -> None:

@@ -22,6 +22,9 @@ class RLADBEAR(RLADMixin, BEAR):
         target_penalty, target_penalty_clip)
     """
 
+    # BEAR keeps its references' coefficient (0)
+    entropy_from_data = False
+
     def learn(
         self: SelfRLADBEAR,
         total_timesteps: int,

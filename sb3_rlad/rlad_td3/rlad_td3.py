@@ -41,6 +41,9 @@ class RLADTD3(RLADMixin, OfflineTD3):
         target_noise_clip, policy_kwargs, seed, device, verbose, tensorboard_log, ...)
     """
 
+    # TD3 has no entropy coefficient
+    entropy_from_data = False
+
     def learn(
         self: SelfRLADTD3,
         total_timesteps: int,

@@ -1,0 +1,166 @@
+"""What a user does first: the plain constructor, a model on the raw environment, an SB3 replay buffer as data."""
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
+
+from sb3_rlad import RLADSAC, OfflineReplayBuffer, evaluate, train
+from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.rlad import RLADMixin
+from sb3_rlad.zoo.algos import ALGOS
+
+from helpers import SMALL_SVDD, small_net
+
+# Tiny settings that every algorithm takes, and the extra ones some need to be quick
+QUICK: dict[str, Any] = {"batch_size": 64, "seed": 0, "device": "cpu"}
+QUICK_ALGO: dict[str, dict[str, Any]] = {
+    "bear": {"warmup_steps": 5, "n_target_samples": 2, "policy_kwargs": {"net_arch": [32, 32], "vae_net_arch": [32]}},
+    "rlad_bear": {"warmup_steps": 5, "n_target_samples": 2, "policy_kwargs": {"net_arch": [32, 32], "vae_net_arch": [32]}},
+    "crossq": {"policy_kwargs": {"net_arch": [32, 32]}},
+    "rlad_crossq": {"policy_kwargs": {"net_arch": [32, 32]}},
+}
+
+
+@pytest.fixture
+def pendulum_normalized() -> OfflineReplayBuffer:
+    make_pendulum_dataset(n_steps=2000, seed=0)
+    return OfflineReplayBuffer.from_minari(PENDULUM_DATASET_ID, "cpu", normalize_observations=True)
+
+
+def quick_model(algo: str, dataset: OfflineReplayBuffer) -> Any:
+    kwargs = {**QUICK, "policy_kwargs": small_net(), **QUICK_ALGO.get(algo, {})}
+    if issubclass(ALGOS[algo], RLADMixin):
+        kwargs.update(detector="deep_svdd", detector_kwargs=SMALL_SVDD, detector_fit_kwargs={"epochs": 1})
+    model = ALGOS[algo]("MlpPolicy", dataset=dataset, **kwargs)
+    return model.learn(30)
+
+
+@pytest.mark.parametrize("algo", sorted(ALGOS))
+def test_a_model_of_standardized_data_acts_on_the_raw_environment(
+    algo: str, pendulum_normalized: OfflineReplayBuffer, tmp_path: Path
+) -> None:
+    """The same actions and returns through gym.make() as through the dataset's env, also once loaded without data."""
+    model = quick_model(algo, pendulum_normalized)
+    raw = gym.make("Pendulum-v1").reset(seed=3)[0]
+    standardized = pendulum_normalized.transforms.normalize_obs(raw)
+    th.manual_seed(0)  # BEAR's greedy action is the best of sampled ones
+    action = model.predict(raw, deterministic=True)[0]
+    th.manual_seed(0)
+    np.testing.assert_array_equal(action, model.policy.predict(standardized, deterministic=True)[0])
+    returns = []
+    for env in (gym.make("Pendulum-v1"), pendulum_normalized.make_env()):
+        env.reset(seed=5)
+        th.manual_seed(0)
+        returns.append(evaluate_policy(model, Monitor(env), n_eval_episodes=2, return_episode_rewards=True)[0])
+    assert returns[0] == returns[1]
+    model.save(tmp_path / "model")
+    loaded = ALGOS[algo].load(tmp_path / "model", device="cpu")
+    th.manual_seed(0)
+    np.testing.assert_array_equal(loaded.predict(raw, deterministic=True)[0], action)
+
+
+def test_evaluate_acts_on_the_environments_own_observations(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    make_pendulum_dataset(n_steps=2000, seed=0)
+    logs = tmp_path / "logs"
+    train.main(["--algo", "td3_bc", "--env", PENDULUM_DATASET_ID, "-n", "100", "--eval-freq", "100", "--eval-episodes", "1",
+                "-f", str(logs), "--seed", "0", "--verbose", "0", "-params", "batch_size:64",
+                "policy_kwargs:dict(net_arch=[32, 32])"])  # fmt: skip
+    mean_return, _ = evaluate.main(["-f", str(logs), "--algo", "td3_bc", "--env", PENDULUM_DATASET_ID, "-n", "2"])
+    folder = next((logs / "td3_bc").iterdir())
+    model = ALGOS["td3_bc"].load(folder / f"{PENDULUM_DATASET_ID.replace('/', '-')}.zip", device="cpu")
+    assert model.dataset_transforms["obs_mean"] is not None
+    env = Monitor(gym.make("Pendulum-v1"))
+    env.reset(seed=0)
+    returns, _ = evaluate_policy(model, env, n_eval_episodes=2, return_episode_rewards=True)
+    assert mean_return == pytest.approx(np.mean(returns))
+
+
+@pytest.fixture(scope="module")
+def online_sac() -> SAC:
+    """An online SAC run on two Pendulum envs whose circular buffer has wrapped around (300 of 600 transitions)."""
+    th.set_num_threads(1)
+    env = make_vec_env("Pendulum-v1", n_envs=2, seed=0)
+    sac = SAC("MlpPolicy", env, learning_starts=100, buffer_size=300, seed=0, device="cpu", policy_kwargs={"net_arch": [16]})
+    return sac.learn(600)
+
+
+def test_an_sb3_replay_buffer_yields_exactly_its_transitions(online_sac: SAC) -> None:
+    stored = online_sac.replay_buffer
+    assert stored.full and stored.n_envs == 2 and stored.buffer_size == 150
+    data = OfflineReplayBuffer.from_sb3(stored, env_id="Pendulum-v1", device="cpu")
+    order = (np.arange(150) + stored.pos) % 150  # oldest first
+    for env_index, rows in enumerate((slice(0, 150), slice(150, 300))):
+        np.testing.assert_array_equal(data.observations[rows].numpy(), stored.observations[order, env_index])
+        np.testing.assert_array_equal(data.next_observations[rows].numpy(), stored.next_observations[order, env_index])
+        np.testing.assert_array_equal(data.actions[rows].numpy(), stored.actions[order, env_index])  # not rescaled
+        np.testing.assert_array_equal(data.rewards[rows].numpy().ravel(), stored.rewards[order, env_index])
+    # Pendulum's 200-step time limit falls inside each env's window: a truncation, never a termination
+    assert data.stats.n_terminations == 0 and data.dones.sum() == 0
+    assert data.stats.n_truncations == 4  # each env's timeout, and the end of its unfinished episode
+    assert np.abs(data.actions.numpy()).max() > 0.9
+
+
+def test_a_buffer_without_timeout_handling_terminates_at_every_done(online_sac: SAC) -> None:
+    stored = online_sac.replay_buffer
+    copy = ReplayBuffer(300, stored.observation_space, stored.action_space, "cpu", n_envs=2, handle_timeout_termination=False)
+    for name in ("observations", "next_observations", "actions", "rewards", "dones"):
+        setattr(copy, name, getattr(stored, name).copy())
+    copy.pos, copy.full = stored.pos, stored.full
+    assert OfflineReplayBuffer.from_sb3(copy, device="cpu").stats.n_terminations == 2
+
+
+def test_an_agent_trains_on_an_sb3_replay_buffer(online_sac: SAC) -> None:
+    model = RLADSAC("MlpPolicy", "Pendulum-v1", dataset=online_sac.replay_buffer, device="cpu", seed=0,
+                    policy_kwargs=small_net(), detector_fit_kwargs={"epochs": 1})  # fmt: skip
+    model.learn(20)
+    assert model.dataset.size() == 300 and model.num_timesteps == 20
+
+
+def test_buffers_that_cannot_be_read_are_refused_in_one_line(online_sac: SAC) -> None:
+    dict_space = gym.spaces.Dict({"x": gym.spaces.Box(-1, 1, (2,))})
+    buffers = {
+        "Dict": DictReplayBuffer(10, dict_space, online_sac.action_space, "cpu"),
+        "optimize_memory_usage": ReplayBuffer(
+            10, online_sac.observation_space, online_sac.action_space, "cpu", optimize_memory_usage=True,
+            handle_timeout_termination=False,
+        ),
+        "no transition": ReplayBuffer(10, online_sac.observation_space, online_sac.action_space, "cpu"),
+    }  # fmt: skip
+    for expected, buffer in buffers.items():
+        with pytest.raises(ValueError, match=f"^from_sb3: .*{expected}") as error:
+            OfflineReplayBuffer.from_sb3(buffer)
+        assert "\n" not in str(error.value)
+
+
+def test_from_arrays_says_which_action_units_it_takes() -> None:
+    rng = np.random.default_rng(0)
+    space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
+    arrays = {
+        "observations": rng.normal(size=(50, 3)).astype(np.float32),
+        "next_observations": rng.normal(size=(50, 3)).astype(np.float32),
+        "rewards": np.zeros(50),
+        "terminations": np.zeros(50, bool),
+        "truncations": np.zeros(50, bool),
+        "observation_space": gym.spaces.Box(-np.inf, np.inf, (3,), np.float32),
+        "action_space": space,
+        "device": "cpu",
+    }
+    scaled = rng.uniform(-0.99, 0.99, (50, 1)).astype(np.float32)
+    kept = OfflineReplayBuffer.from_arrays(actions=scaled, action_units="scaled", **arrays)
+    np.testing.assert_array_equal(kept.actions.numpy(), scaled)
+    with pytest.warns(UserWarning, match=r"every action lies in \[-1, 1\] but the action space is \[-2, 2\].*'scaled'"):
+        halved = OfflineReplayBuffer.from_arrays(actions=scaled, **arrays)
+    np.testing.assert_allclose(halved.actions.numpy(), scaled / 2, atol=1e-7)
+    with pytest.raises(ValueError, match=r"lie outside \[-1, 1\].*1\.5; .*action_units='env'"):
+        OfflineReplayBuffer.from_arrays(actions=np.full((50, 1), 1.5, np.float32), action_units="scaled", **arrays)
+    with pytest.raises(ValueError, match="action_units must be 'env' or 'scaled', got 'raw'"):
+        OfflineReplayBuffer.from_arrays(actions=scaled, action_units="raw", **arrays)  # type: ignore[arg-type]
