@@ -85,16 +85,18 @@ def test_evaluate_acts_on_the_environments_own_observations(tmp_path: Path, caps
 
 
 @pytest.fixture(scope="module")
-def online_sac() -> SAC:
-    """An online SAC run on two Pendulum envs whose circular buffer has wrapped around (300 of 600 transitions)."""
+def online_buffer() -> ReplayBuffer:
+    """The buffer of an online SAC run on two Pendulum envs, wrapped around (it holds 300 of 600 transitions)."""
     th.set_num_threads(1)
     env = make_vec_env("Pendulum-v1", n_envs=2, seed=0)
     sac = SAC("MlpPolicy", env, learning_starts=100, buffer_size=300, seed=0, device="cpu", policy_kwargs={"net_arch": [16]})
-    return sac.learn(600)
+    buffer = sac.learn(600).replay_buffer
+    assert buffer is not None
+    return buffer
 
 
-def test_an_sb3_replay_buffer_yields_exactly_its_transitions(online_sac: SAC) -> None:
-    stored = online_sac.replay_buffer
+def test_an_sb3_replay_buffer_yields_exactly_its_transitions(online_buffer: ReplayBuffer) -> None:
+    stored = online_buffer
     assert stored.full and stored.n_envs == 2 and stored.buffer_size == 150
     data = OfflineReplayBuffer.from_sb3(stored, env_id="Pendulum-v1", device="cpu")
     order = (np.arange(150) + stored.pos) % 150  # oldest first
@@ -109,8 +111,8 @@ def test_an_sb3_replay_buffer_yields_exactly_its_transitions(online_sac: SAC) ->
     assert np.abs(data.actions.numpy()).max() > 0.9
 
 
-def test_a_buffer_without_timeout_handling_terminates_at_every_done(online_sac: SAC) -> None:
-    stored = online_sac.replay_buffer
+def test_a_buffer_without_timeout_handling_terminates_at_every_done(online_buffer: ReplayBuffer) -> None:
+    stored = online_buffer
     copy = ReplayBuffer(300, stored.observation_space, stored.action_space, "cpu", n_envs=2, handle_timeout_termination=False)
     for name in ("observations", "next_observations", "actions", "rewards", "dones"):
         setattr(copy, name, getattr(stored, name).copy())
@@ -118,22 +120,22 @@ def test_a_buffer_without_timeout_handling_terminates_at_every_done(online_sac: 
     assert OfflineReplayBuffer.from_sb3(copy, device="cpu").stats.n_terminations == 2
 
 
-def test_an_agent_trains_on_an_sb3_replay_buffer(online_sac: SAC) -> None:
-    model = RLADSAC("MlpPolicy", "Pendulum-v1", dataset=online_sac.replay_buffer, device="cpu", seed=0,
+def test_an_agent_trains_on_an_sb3_replay_buffer(online_buffer: ReplayBuffer) -> None:
+    model = RLADSAC("MlpPolicy", "Pendulum-v1", dataset=online_buffer, device="cpu", seed=0,
                     policy_kwargs=small_net(), detector_fit_kwargs={"epochs": 1})  # fmt: skip
     model.learn(20)
     assert model.dataset.size() == 300 and model.num_timesteps == 20
 
 
-def test_buffers_that_cannot_be_read_are_refused_in_one_line(online_sac: SAC) -> None:
+def test_buffers_that_cannot_be_read_are_refused_in_one_line(online_buffer: ReplayBuffer) -> None:
     dict_space = gym.spaces.Dict({"x": gym.spaces.Box(-1, 1, (2,))})
     buffers = {
-        "Dict": DictReplayBuffer(10, dict_space, online_sac.action_space, "cpu"),
+        "Dict": DictReplayBuffer(10, dict_space, online_buffer.action_space, "cpu"),
         "optimize_memory_usage": ReplayBuffer(
-            10, online_sac.observation_space, online_sac.action_space, "cpu", optimize_memory_usage=True,
+            10, online_buffer.observation_space, online_buffer.action_space, "cpu", optimize_memory_usage=True,
             handle_timeout_termination=False,
         ),
-        "no transition": ReplayBuffer(10, online_sac.observation_space, online_sac.action_space, "cpu"),
+        "no transition": ReplayBuffer(10, online_buffer.observation_space, online_buffer.action_space, "cpu"),
     }  # fmt: skip
     for expected, buffer in buffers.items():
         with pytest.raises(ValueError, match=f"^from_sb3: .*{expected}") as error:
