@@ -146,7 +146,7 @@ def test_buffers_that_cannot_be_read_are_refused_in_one_line(online_buffer: Repl
 def test_from_arrays_says_which_action_units_it_takes() -> None:
     rng = np.random.default_rng(0)
     space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
-    arrays = {
+    arrays: dict[str, Any] = {
         "observations": rng.normal(size=(50, 3)).astype(np.float32),
         "next_observations": rng.normal(size=(50, 3)).astype(np.float32),
         "rewards": np.zeros(50),
