@@ -1,20 +1,50 @@
-import os
+"""
+Offline RL with anomaly detection for Stable-Baselines3. The classes are imported when first used
+(``from sb3_rlad import RLADSAC``), so that a command line answers ``--help`` without importing torch.
+"""
 
-from sb3_rlad.bc import BC, GaussianBC
-from sb3_rlad.bear import BEAR
-from sb3_rlad.common.offline_buffer import DatasetStatistics, DatasetTransforms, OfflineReplayBuffer
-from sb3_rlad.common.reference_scores import ReferenceScores
-from sb3_rlad.cql import CQL
-from sb3_rlad.iql import IQL
-from sb3_rlad.rlad_bear import RLADBEAR
-from sb3_rlad.rlad_cql import RLADCQL
-from sb3_rlad.rlad_crossq import RLADCrossQ
-from sb3_rlad.rlad_sac import RLADSAC
-from sb3_rlad.rlad_td3 import RLADTD3
-from sb3_rlad.rlad_tqc import RLADTQC
-from sb3_rlad.sac import OfflineSAC
-from sb3_rlad.td3 import OfflineTD3
-from sb3_rlad.td3_bc import TD3BC
+import importlib
+import os
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from sb3_rlad.bc import BC, GaussianBC
+    from sb3_rlad.bear import BEAR
+    from sb3_rlad.common.offline_buffer import DatasetStatistics, DatasetTransforms, OfflineReplayBuffer
+    from sb3_rlad.common.reference_scores import ReferenceScores
+    from sb3_rlad.cql import CQL
+    from sb3_rlad.iql import IQL
+    from sb3_rlad.rlad_bear import RLADBEAR
+    from sb3_rlad.rlad_cql import RLADCQL
+    from sb3_rlad.rlad_crossq import RLADCrossQ
+    from sb3_rlad.rlad_sac import RLADSAC
+    from sb3_rlad.rlad_td3 import RLADTD3
+    from sb3_rlad.rlad_tqc import RLADTQC
+    from sb3_rlad.sac import OfflineSAC
+    from sb3_rlad.td3 import OfflineTD3
+    from sb3_rlad.td3_bc import TD3BC
+
+# Where each public name lives
+_EXPORTS = {
+    "BC": "sb3_rlad.bc",
+    "GaussianBC": "sb3_rlad.bc",
+    "BEAR": "sb3_rlad.bear",
+    "DatasetStatistics": "sb3_rlad.common.offline_buffer",
+    "DatasetTransforms": "sb3_rlad.common.offline_buffer",
+    "OfflineReplayBuffer": "sb3_rlad.common.offline_buffer",
+    "ReferenceScores": "sb3_rlad.common.reference_scores",
+    "CQL": "sb3_rlad.cql",
+    "IQL": "sb3_rlad.iql",
+    "RLADBEAR": "sb3_rlad.rlad_bear",
+    "RLADCQL": "sb3_rlad.rlad_cql",
+    "RLADCrossQ": "sb3_rlad.rlad_crossq",
+    "RLADSAC": "sb3_rlad.rlad_sac",
+    "RLADTD3": "sb3_rlad.rlad_td3",
+    "RLADTQC": "sb3_rlad.rlad_tqc",
+    "OfflineSAC": "sb3_rlad.sac",
+    "OfflineTD3": "sb3_rlad.td3",
+    "TD3BC": "sb3_rlad.td3_bc",
+}
 
 # Read version from file
 version_file = os.path.join(os.path.dirname(__file__), "version.txt")
@@ -41,3 +71,11 @@ __all__ = [
     "RLADCrossQ",
     "ReferenceScores",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'sb3_rlad' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value

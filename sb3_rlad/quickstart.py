@@ -10,14 +10,13 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import minari
 import pandas as pd
 import torch as th
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.datasets import PENDULUM_DATASET_ID, ensure_pendulum_dataset
 from sb3_rlad.rlad_sac import RLADSAC
 
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -29,8 +28,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
 
 def load_pendulum() -> OfflineReplayBuffer:
     """:return: The embedded Pendulum dataset, built first if it is not in the Minari root"""
-    if PENDULUM_DATASET_ID not in minari.list_local_datasets():
-        make_pendulum_dataset()
+    ensure_pendulum_dataset([PENDULUM_DATASET_ID])
     return OfflineReplayBuffer.from_minari(PENDULUM_DATASET_ID)
 
 

@@ -15,18 +15,14 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from stable_baselines3.common.logger import SummaryWriter
-
+from sb3_rlad.common.names import ALGORITHM_CLASSES, PENDULUM_DATASET_ID
 from sb3_rlad.common.overrides import ConfigError, StoreDict, set_num_threads
-from sb3_rlad.datasets import PENDULUM_DATASET_ID
-from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.experiment import UNTRUSTED_FILE_ERRORS, resolve_seed, train
 
 
 def make_parser() -> argparse.ArgumentParser:
     """:return: The parser of ``python -m sb3_rlad.train`` (RL Zoo's flag names, plus the offline ones)"""
     parser = argparse.ArgumentParser(prog="python -m sb3_rlad.train", description=__doc__)
-    parser.add_argument("--algo", help="Offline algorithm", default="rlad_sac", choices=list(ALGOS))
+    parser.add_argument("--algo", help="Offline algorithm", default="rlad_sac", choices=list(ALGORITHM_CLASSES))
     parser.add_argument("--env", help="Dataset id (Minari), also the zoo_configs entry", default=PENDULUM_DATASET_ID)
     parser.add_argument(
         "--dataset", nargs="+", help="Minari id(s) to load when they differ from --env (several: concatenated)"
@@ -75,6 +71,11 @@ def main(argv: Sequence[str] | None = None) -> Path:
     """
     parser = make_parser()
     args = parser.parse_args(argv)
+    # Imported once the arguments parse: --help and a bad flag answer without loading torch
+    from stable_baselines3.common.logger import SummaryWriter
+
+    from sb3_rlad.zoo.experiment import UNTRUSTED_FILE_ERRORS, resolve_seed, train
+
     if args.trained_agent and not (args.trained_agent.endswith(".zip") and Path(args.trained_agent).is_file()):
         parser.error(f"--trained-agent must be an existing .zip file, got {args.trained_agent!r}")
     if args.tensorboard_log is not None and SummaryWriter is None:

@@ -371,11 +371,11 @@ class TestTransformsAndEnv:
         obs, _ = buffer.make_env().reset(seed=0)
         raw_obs, _ = gym.make("Pendulum-v1").reset(seed=0)
         np.testing.assert_array_equal(obs, raw_obs)
-        # Standardizing an env observation rounds as the dataset's rows were
-        shifted = buffer.stats.obs_mean[None] + np.float32(1.0)
+        # An env observation is standardized in its own precision, then stored in float32
+        shifted = buffer.stats.obs_mean[None].astype(np.float64) + 1.0
         mean, std = buffer.transforms.obs_mean, buffer.transforms.obs_std
         assert mean is not None and std is not None
-        np.testing.assert_array_equal(buffer.transforms.normalize_obs(shifted.astype(np.float64)), (shifted - mean) / std)
+        np.testing.assert_array_equal(buffer.transforms.normalize_obs(shifted), ((shifted - mean) / std).astype(np.float32))
 
     def test_check_env(self) -> None:
         buffer = make_array_buffer()

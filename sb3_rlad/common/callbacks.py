@@ -19,8 +19,9 @@ class OfflineEvalCallback(EvalCallback):
     """
     ``EvalCallback`` that also reports D4RL normalized scores (x100) of the dataset's env.
 
-    Every ``eval_freq`` gradient steps it runs ``n_eval_episodes`` episodes (deterministic by
-    default: the D4RL / CORL protocol is 10 episodes every 5,000 steps), logs ``eval/mean_reward``,
+    Every ``eval_freq`` gradient steps, and at the end of training when the last step was not evaluated, it runs
+    ``n_eval_episodes`` episodes (deterministic by default: the D4RL / CORL protocol is 10 episodes every 5,000
+    steps), logs ``eval/mean_reward``,
     ``eval/normalized_score`` and ``eval/best_normalized_score``, keeps the ``last_*`` and
     ``best_*`` values, saves the best model and writes ``evaluations.npz`` (SB3's ``timesteps``,
     ``results``, ``ep_lengths`` plus ``normalized_scores`` and ``online_timesteps``, the environment steps of
@@ -28,8 +29,8 @@ class OfflineEvalCallback(EvalCallback):
     leaves a half-written file. Works with ``StopTrainingOnNoModelImprovement`` and the other
     callbacks that SB3's ``EvalCallback`` accepts.
 
-    :param eval_env: The environment to evaluate in, or an ``OfflineReplayBuffer``: its own env
-        (with its observation transforms) and its reference scores
+    :param eval_env: The environment to evaluate in, or an ``OfflineReplayBuffer``: its own env and its reference
+        scores
     :param reference_scores: Reference returns; default: those of ``eval_env`` when it is a buffer,
         else those of the model's dataset
     :param n_eval_episodes: Episodes per evaluation
@@ -115,6 +116,16 @@ class OfflineEvalCallback(EvalCallback):
     def _on_step(self) -> bool:
         if self.eval_freq <= 0 or self.n_calls % self.eval_freq != 0:
             return True
+        return self._evaluate()
+
+    def _on_training_end(self) -> None:
+        # The final model is always evaluated, also when eval_freq exceeds the run's steps
+        last = self.evaluations_timesteps[-1] if self.evaluations_timesteps else None
+        if self.eval_freq > 0 and self.num_timesteps > 0 and last != self.num_timesteps:
+            self._evaluate()
+
+    def _evaluate(self) -> bool:
+        """Run one evaluation, record and save it; :return: Whether training continues"""
         assert self.reference_scores is not None
         check_divergence = getattr(self.model, "check_divergence", None)
         if check_divergence is not None:  # a diverged model is not evaluated: the error names the bad step

@@ -46,11 +46,11 @@ class DatasetTransforms:
     def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
         """
         :param obs: Raw observations, shape (..., obs_dim)
-        :return: The observations the model was trained on (in float32, rounded as the dataset's were)
+        :return: The observations the model was trained on, in float32
         """
         if self.obs_mean is None or self.obs_std is None:
             return obs
-        return (np.asarray(obs, dtype=np.float32) - self.obs_mean) / self.obs_std
+        return ((obs - self.obs_mean) / self.obs_std).astype(np.float32)
 
     def to_dict(self) -> dict[str, Any]:
         """:return: The transforms as JSON-compatible primitives (lists and floats)"""

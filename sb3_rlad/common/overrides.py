@@ -8,8 +8,6 @@ import ast
 from collections.abc import Sequence
 from typing import Any
 
-import torch as th
-
 
 class ConfigError(ValueError):
     """A hyperparameter file, entry, key or value that cannot be used."""
@@ -116,4 +114,6 @@ def set_num_threads(count: int) -> None:
     if count == 0 or count < -1:
         raise ConfigError(f"--num-threads must be a whole number >= 1, or -1 for torch's default, got {count}")
     if count > 0:
-        th.set_num_threads(count)
+        import torch  # here: the command lines answer --help before torch is loaded
+
+        torch.set_num_threads(count)

@@ -1,12 +1,14 @@
 """The embedded default dataset: uniform-random Pendulum-v1 (the paper's section 5.2)."""
 
+from collections.abc import Sequence
+
 import minari
 
 from sb3_rlad.common.env_util import make_env
+from sb3_rlad.common.names import PENDULUM_DATASET_ID
 from sb3_rlad.datasets.writing import DatasetInfo, collect_random_episodes, mean_return, write_episodes
 
 PENDULUM_ENV_ID = "Pendulum-v1"
-PENDULUM_DATASET_ID = "sb3-rlad/pendulum/random-v0"
 PENDULUM_EXPERT_RETURN = -150.0
 """
 Expert reference return of Pendulum-v1 (normalized score 100): about what a converged online SAC reaches.
@@ -46,3 +48,14 @@ def make_pendulum_dataset(
         description=f"Pendulum-v1, uniform-random actions, seed {seed}; ref_max_score: converged online SAC",
     )
     return write_episodes(dataset_id, episodes, info, overwrite)
+
+
+def ensure_pendulum_dataset(dataset_ids: Sequence[str]) -> None:
+    """
+    Build the embedded Pendulum dataset (its default recipe, seconds) when it is among ``dataset_ids`` and not yet
+    in the Minari root: the command lines' first example works on a fresh install.
+
+    :param dataset_ids: The Minari ids a command is about to load
+    """
+    if PENDULUM_DATASET_ID in dataset_ids and PENDULUM_DATASET_ID not in minari.list_local_datasets():
+        make_pendulum_dataset()

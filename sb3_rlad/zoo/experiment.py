@@ -21,6 +21,7 @@ from sb3_rlad.common.env_util import UnsafeEnvSpecError
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.safe_load import ModelClassError, UnsafeModelFileError
+from sb3_rlad.datasets import ensure_pendulum_dataset
 from sb3_rlad.detectors import DetectorFileError
 from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo.algos import ALGOS
@@ -305,6 +306,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
     if args.trained_agent:
         hyperparams.update(_trained_agent_dataset(args))
     # Loaded first: a missing dataset must not leave a run folder behind.
+    ensure_pendulum_dataset(dataset_ids(hyperparams))
     buffer = OfflineReplayBuffer.from_minari(
         dataset_ids(hyperparams), args.device, trust_env_spec=args.trust_files, **hyperparams["dataset_kwargs"]
     )
