@@ -271,3 +271,22 @@ def test_shorter_rerun_than_the_first_checkpoint_is_refused(tmp_path: Path) -> N
     build_d4rl_datasets("Pendulum-v1", ["expert"], online_steps=200, work_dir=tmp_path, namespace="a", **options)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="no checkpoint within online_steps=100"):
         build_d4rl_datasets("Pendulum-v1", ["expert"], online_steps=100, work_dir=tmp_path, namespace="b", **options)  # type: ignore[arg-type]
+
+
+def test_a_dataset_of_an_sb3_agent_with_noisy_actions(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    agent = stable_baselines3.SAC("MlpPolicy", "Hopper-v5", seed=0, device="cpu", policy_kwargs={"net_arch": [8]})
+    agent.save(tmp_path / "agent.zip")
+    argv = ["make", "--env", "Hopper-v5", "--policy", str(tmp_path / "agent.zip"), "--dataset-steps", "300",
+            "--namespace", "heldout", "--name", "noisy", "--seed", "1"]  # fmt: skip
+    assert main(argv) == 2  # SB3's load() would unpickle the zip
+    assert "--trust-files" in capsys.readouterr().err
+    assert main([*argv, "--trust-files", "--noise", "0.3"]) == 0
+    buffer = OfflineReplayBuffer.from_minari("heldout/hopper/noisy-v0", "cpu")
+    reference = d4rl_reference_scores("Hopper-v5")
+    assert buffer.size() >= 300 and reference is not None and buffer.reference_scores is not None
+    assert buffer.reference_scores[:2] == reference[:2]
+    greedy = agent.predict(buffer.observations[:50].numpy(), deterministic=True)[0]
+    noise = buffer.actions[:50].numpy() - greedy
+    assert 0.2 < noise.std() < 0.4 and np.abs(buffer.actions.numpy()).max() <= 1.0
+    assert main([*argv, "--trust-files", "--noise", "-1", "--overwrite"]) == 2
+    assert "noise must be a finite number >= 0, got -1.0" in capsys.readouterr().err

@@ -1,5 +1,9 @@
 """What a user does first: the plain constructor, a model on the raw environment, an SB3 replay buffer as data."""
 
+import re
+import runpy
+import shlex
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -166,3 +170,59 @@ def test_from_arrays_says_which_action_units_it_takes() -> None:
         OfflineReplayBuffer.from_arrays(actions=np.full((50, 1), 1.5, np.float32), action_units="scaled", **arrays)
     with pytest.raises(ValueError, match="action_units must be 'env' or 'scaled', got 'raw'"):
         OfflineReplayBuffer.from_arrays(actions=scaled, action_units="raw", **arrays)  # type: ignore[arg-type]
+
+
+README = Path(__file__).parents[1] / "README.md"
+# The README's command lines run with these budgets in place of theirs: gradient steps, and the episodes of evaluate
+SMALL_BUDGETS = {
+    "sb3_rlad.train": "-n 60 --eval-episodes 2 --verbose 0",
+    "sb3_rlad.evaluate": "-n 2",
+    "sb3_rlad.benchmark": "-n 60 --seeds 0 --eval-episodes 2",
+}
+
+
+def readme_commands() -> list[str]:
+    """:return: The README's ``python -m sb3_rlad...`` command lines, in order"""
+    blocks = re.findall(r"```bash\n(.*?)```", README.read_text(), re.S)
+    return [line.strip() for block in blocks for line in block.splitlines() if line.startswith("python -m sb3_rlad")]
+
+
+def test_the_readme_commands_run_in_order_on_a_fresh_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """From a fresh Minari root (the first command builds the Pendulum dataset), with small budgets; the main job
+    (python -m sb3_rlad) is test_quickstart's."""
+    monkeypatch.chdir(tmp_path)
+    commands = readme_commands()
+    modules = [shlex.split(command)[2] for command in commands]
+    assert modules == ["sb3_rlad", "sb3_rlad.train", "sb3_rlad.evaluate", "sb3_rlad.benchmark"]
+    for command, module in zip(commands[1:], modules[1:], strict=True):
+        argv = re.sub(r"(-n \d+|--seeds \S+)", "", command).split()[3:] + SMALL_BUDGETS[module].split()
+        if module != "sb3_rlad.evaluate":
+            argv += [
+                "--verbose" if module == "sb3_rlad.train" else "--eval-episodes",
+                "0" if module == "sb3_rlad.train" else "2",
+            ]
+        monkeypatch.setattr(sys, "argv", [module, *argv])
+        try:
+            runpy.run_module(module, run_name="__main__")
+        except SystemExit as exit_status:
+            assert exit_status.code in (None, 0), command
+    # The benchmark's runs end with an evaluation of their final model although --eval-freq exceeds -n
+    for algo in ("rlad_sac", "sac"):
+        (run,) = (tmp_path / "logs" / algo).glob("sb3-rlad-pendulum-random-v0_*")
+        assert list(np.load(run / "evaluations.npz")["timesteps"]) == [60]
+    assert (tmp_path / "logs" / "benchmark" / "summary.md").is_file()
+
+
+def test_the_plain_constructor_trains_as_the_explicit_setting_on_a_buffer_standardized_at_loading() -> None:
+    """What the score tables ran (the terms given one by one, observations standardized by the loader) is what a
+    plain constructor on the dataset's id trains, parameter for parameter."""
+    make_pendulum_dataset(n_steps=2000, seed=0)
+    common: dict[str, Any] = {**QUICK, "policy_kwargs": small_net(), "detector_fit_kwargs": {"epochs": 1}}
+    plain = RLADSAC("MlpPolicy", dataset=PENDULUM_DATASET_ID, **common)
+    standardized = OfflineReplayBuffer.from_minari(PENDULUM_DATASET_ID, "cpu", normalize_observations=True)
+    explicit = RLADSAC("MlpPolicy", dataset=standardized, detector="action_density", detector_kwargs={"atanh_actions": True},
+                       detector_best_episodes=0.5, weight_fn="none", actor_penalty=0.1, ent_coef=0.05, **common)  # fmt: skip
+    for model in (plain, explicit):
+        model.learn(40)
+    for ours, theirs in zip(plain.policy.state_dict().values(), explicit.policy.state_dict().values(), strict=True):
+        assert th.equal(ours, theirs)

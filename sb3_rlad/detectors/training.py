@@ -67,7 +67,7 @@ def run_phase(
     early_stopping = _EarlyStopping(module, patience) if len(validation) > 0 else None
     history: list[float] = []
     with _progress(config.progress_bar, config.epochs * steps_per_epoch, description) as pbar:
-        for _ in range(config.epochs):
+        for epoch in range(config.epochs):
             module.train()
             order = th.randperm(len(train), device=train.device)[: steps_per_epoch * batch_size]
             for indices in order.split(batch_size):
@@ -79,12 +79,15 @@ def run_phase(
                     pbar.update(1)
             if on_epoch_end is not None:
                 on_epoch_end()
+            if pbar is not None:
+                pbar.set_postfix(epoch=f"{epoch + 1}/{config.epochs}", loss=f"{loss.item():.4g}")
             if early_stopping is None:
                 history.append(loss.item())
                 continue
             history.append(mean_loss(module, loss_fn, validation))
             if pbar is not None:
-                pbar.set_postfix(validation_loss=history[-1])
+                pbar.set_postfix(epoch=f"{epoch + 1}/{config.epochs}", loss=f"{loss.item():.4g}",
+                                 validation_loss=f"{history[-1]:.4g}")  # fmt: skip
             if early_stopping.should_stop(history[-1]):
                 break
     if early_stopping is not None:

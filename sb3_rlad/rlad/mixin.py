@@ -24,6 +24,7 @@ from sb3_rlad.rlad.setting import (
     SETTINGS,
     Setting,
     recommended_terms,
+    terminal_share,
 )
 from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
 
@@ -151,11 +152,13 @@ class RLADMixin(OfflineAlgorithm):
         data_terms = None if kwargs.get("dataset") is None else recommended_terms(kwargs["dataset"].stats)
         if actor_penalty is None:
             actor_penalty = "auto" if setting == "recommended" else 0.0
+        chosen = {}  # the values the data's rule chose
         if actor_penalty == "auto":
             # Without a dataset (SB3's load() builds the model so) the zip's value replaces it
             actor_penalty = 0.0 if data_terms is None else data_terms.actor_penalty
+            chosen["actor_penalty"] = actor_penalty
         if ent_coef is None and setting == "recommended" and self.entropy_from_data and data_terms is not None:
-            ent_coef = data_terms.ent_coef
+            ent_coef = chosen["ent_coef"] = data_terms.ent_coef
         if ent_coef is not None:
             if not _host_takes(type(self), "ent_coef"):
                 raise ValueError(f"{type(self).__name__} has no entropy coefficient: ent_coef must be left out")
@@ -202,6 +205,10 @@ class RLADMixin(OfflineAlgorithm):
             except ValueError as error:
                 raise ValueError(f"detector_fit_kwargs: {error}") from error
         super().__init__(policy, env, **kwargs)
+        if data_terms is not None and chosen and self.verbose >= 1:
+            values = ", ".join(f"{name}={value:g}" for name, value in chosen.items())
+            share = terminal_share(self.dataset.stats)
+            print(f"{self.dataset.dataset_name}: {share:.0%} of its episodes end in a termination, so {values}")
 
     def _setting_dataset(self, dataset: Any, device: Any) -> OfflineReplayBuffer:
         """The dataset as a buffer, its observations standardized if ``normalize_observations`` says so."""
@@ -273,17 +280,18 @@ class RLADMixin(OfflineAlgorithm):
                 UserWarning,
             )
 
-    def fit_detector(self) -> BaseDetector:
+    def fit_detector(self, progress_bar: bool = False) -> BaseDetector:
         """
         Fit the detector named at construction on the dataset's (observation, action) pairs, those of its best
         episodes if ``detector_best_episodes < 1``.
 
+        :param progress_bar: Show the fit's progress (epochs, loss), as ``learn(progress_bar=True)`` does
         :return: The fitted detector
         """
         if self.detector_name is None:
             raise ValueError("No detector name to fit: this model was given a fitted detector")
         detector = make_detector(self.detector_name, **self.detector_kwargs)
-        fit_kwargs = {"seed": self.seed, **self.detector_fit_kwargs}
+        fit_kwargs = {"seed": self.seed, "progress_bar": progress_bar, **self.detector_fit_kwargs}
         data: DetectorData = self.dataset
         n_pairs = self.dataset.size()
         if self.detector_best_episodes < 1:
@@ -298,13 +306,20 @@ class RLADMixin(OfflineAlgorithm):
         self.set_detector(detector)
         return detector
 
-    def _ensure_detector(self) -> None:
+    def _ensure_detector(self, progress_bar: bool = False) -> None:
         if self.uses_detector and self.detector is None:
-            self.fit_detector()
+            self.fit_detector(progress_bar)
 
-    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
-        self._ensure_detector()
-        return super()._setup_learn(*args, **kwargs)
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: Any = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> Any:
+        self._ensure_detector(progress_bar)
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self._ensure_detector()
