@@ -215,7 +215,7 @@ def pendulum_buffer() -> OfflineReplayBuffer:
 
 @pytest.fixture
 def rlad_model(pendulum_buffer: OfflineReplayBuffer) -> RLADSAC:
-    model = RLADSAC("MlpPolicy", dataset=pendulum_buffer, detector="deep_svdd", detector_kwargs=SMALL_SVDD,
+    model = RLADSAC("MlpPolicy", dataset=pendulum_buffer, setting="paper", detector_kwargs=SMALL_SVDD,
                     detector_fit_kwargs=DETECTOR_FIT, policy_kwargs=small_net(), seed=0, device="cpu")  # fmt: skip
     model.fit_detector()
     return model

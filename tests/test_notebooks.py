@@ -156,10 +156,12 @@ def check_finetuning(result: dict[str, Any]) -> None:
     assert result["finetune_start"] == offline
     assert result["online_timesteps"] == online and result["num_timesteps"] == offline + online
     assert result["online_size"] == online and result["same_buffer_after_load"]
-    # One callback across both phases: every GRADIENT_STEPS // 5 gradient steps, then every FINETUNE_STEPS // 6 calls
+    # One callback across both phases: every GRADIENT_STEPS // 5 gradient steps, then every FINETUNE_STEPS // 6 calls,
+    # and at the end of each of the three calls (learn, finetune twice) when its last step was not evaluated
     online_eval_freq = online // 6
     expected = [offline // 5 * k for k in range(1, 6)]
     expected += [step for step in range(offline + 1, offline + online + 1) if step % online_eval_freq == 0]
+    expected = sorted({*expected, offline, offline + online // 2, offline + online})
     assert result["evaluated_at"] == expected
     assert result["evaluated_online_at"] == [max(step - offline, 0) for step in expected]
     assert all(map(math.isfinite, result["mean_q"])) and len(result["mean_q"]) > offline

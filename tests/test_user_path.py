@@ -218,11 +218,21 @@ def test_the_plain_constructor_trains_as_the_explicit_setting_on_a_buffer_standa
     plain constructor on the dataset's id trains, parameter for parameter."""
     make_pendulum_dataset(n_steps=2000, seed=0)
     common: dict[str, Any] = {**QUICK, "policy_kwargs": small_net(), "detector_fit_kwargs": {"epochs": 1}}
-    plain = RLADSAC("MlpPolicy", dataset=PENDULUM_DATASET_ID, **common)
+    plain = RLADSAC("MlpPolicy", dataset=PENDULUM_DATASET_ID, **common).learn(40)  # each learns after its own seeding
     standardized = OfflineReplayBuffer.from_minari(PENDULUM_DATASET_ID, "cpu", normalize_observations=True)
     explicit = RLADSAC("MlpPolicy", dataset=standardized, detector="action_density", detector_kwargs={"atanh_actions": True},
                        detector_best_episodes=0.5, weight_fn="none", actor_penalty=0.1, ent_coef=0.05, **common)  # fmt: skip
-    for model in (plain, explicit):
-        model.learn(40)
+    explicit.learn(40)
     for ours, theirs in zip(plain.policy.state_dict().values(), explicit.policy.state_dict().values(), strict=True):
         assert th.equal(ours, theirs)
+
+
+def test_a_loaded_model_standardizes_the_dataset_it_is_given_as_it_was_trained(tmp_path: Path) -> None:
+    make_pendulum_dataset(n_steps=2000, seed=0)
+    model = RLADSAC("MlpPolicy", dataset=PENDULUM_DATASET_ID, **QUICK, policy_kwargs=small_net(),
+                    detector_fit_kwargs={"epochs": 1}).learn(10)  # fmt: skip
+    model.save(tmp_path / "model")
+    loaded = RLADSAC.load(tmp_path / "model", dataset=PENDULUM_DATASET_ID, device="cpu")
+    assert loaded.normalize_observations and loaded.dataset_transforms == model.dataset_transforms
+    assert th.equal(loaded.dataset.observations, model.dataset.observations)
+    loaded.learn(10, reset_num_timesteps=False)

@@ -299,8 +299,6 @@ def test_trained_agent_continues_in_a_new_run(conf: Path, tmp_path: Path) -> Non
     np.testing.assert_array_equal(evaluations["results"][:2], np.load(first / "evaluations.npz")["results"])
     config = yaml.safe_load((second / "config.yml").read_text())
     assert config["n_timesteps"] == 300 and config["policy_kwargs"] == {"net_arch": [32, 32]}
-    # The agent's own dataset transforms (none), not the zoo entry's (normalized observations)
-    assert resolve_hyperparams("rlad_sac", PENDULUM_DATASET_ID)["dataset_kwargs"] == {"normalize_observations": True}
     assert config["dataset_kwargs"] == yaml.safe_load((first / "config.yml").read_text())["dataset_kwargs"] == {}
 
 

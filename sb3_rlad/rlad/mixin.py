@@ -210,10 +210,19 @@ class RLADMixin(OfflineAlgorithm):
             share = terminal_share(self.dataset.stats)
             print(f"{self.dataset.dataset_name}: {share:.0%} of its episodes end in a termination, so {values}")
 
+    def set_dataset(self, dataset: Any) -> None:
+        """
+        Use ``dataset`` as the model's replay buffer, for instance after :meth:`load`; its observations standardized
+        as the model's were, if they were.
+
+        :param dataset: An ``OfflineReplayBuffer`` on the model's device, an SB3 replay buffer, or Minari id(s)
+        """
+        super().set_dataset(self._setting_dataset(dataset, self.device))
+
     def _setting_dataset(self, dataset: Any, device: Any) -> OfflineReplayBuffer:
         """The dataset as a buffer, its observations standardized if ``normalize_observations`` says so."""
         buffer = as_offline_buffer(dataset, device)
-        return buffer.standardized() if self.normalize_observations else buffer
+        return buffer.standardized() if getattr(self, "normalize_observations", False) else buffer
 
     @property
     def weights_losses(self) -> bool:
