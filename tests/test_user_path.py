@@ -9,12 +9,14 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 import pytest
 import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_rlad import RLADSAC, OfflineReplayBuffer, evaluate, train
@@ -236,3 +238,12 @@ def test_a_loaded_model_standardizes_the_dataset_it_is_given_as_it_was_trained(t
     assert loaded.normalize_observations and loaded.dataset_transforms == model.dataset_transforms
     assert th.equal(loaded.dataset.observations, model.dataset.observations)
     loaded.learn(10, reset_num_timesteps=False)
+
+
+def test_the_offline_log_says_its_speed_is_in_gradient_steps(tmp_path: Path) -> None:
+    make_pendulum_dataset(n_steps=2000, seed=0)
+    model = ALGOS["sac"]("MlpPolicy", dataset=PENDULUM_DATASET_ID, **QUICK, policy_kwargs=small_net())
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(20, log_interval=10)
+    columns = pd.read_csv(tmp_path / "progress.csv").columns
+    assert "time/gradient_steps_per_second" in columns and "time/fps" not in columns

@@ -2,6 +2,8 @@
 
 import inspect
 import os
+import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeAlias, TypeVar
@@ -419,11 +421,24 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             )
 
     def dump_logs(self) -> None:
+        """
+        Write the logs: the update's statistics, and SB3's keys, where offline the speed is
+        ``time/gradient_steps_per_second`` (SB3's ``time/fps`` counts environment steps, which the offline phase has
+        none of; fine-tuning logs it as SB3 does).
+        """
         for name, mean in self.update_statistics().items():
             self.logger.record(name if "/" in name else f"train/{name}", mean)
         self._statistic_sums = {}
         self._statistic_counts = {}
-        super().dump_logs()
+        if isinstance(self.replay_buffer, MixedReplayBuffer):
+            super().dump_logs()
+            return
+        time_elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        steps_per_second = (self.num_timesteps - self._num_timesteps_at_start) / time_elapsed
+        self.logger.record("time/gradient_steps_per_second", round(steps_per_second, 1))
+        self.logger.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(step=self.num_timesteps)
 
     def _excluded_save_params(self) -> list[str]:
         return [
