@@ -1,4 +1,5 @@
 actor_penalty: 0.1
+actor_penalty_floor: null
 actor_weighting: next
 batch_size: 256
 calibration: auto
@@ -6,6 +7,7 @@ compile_update: auto
 dataset: mini-d4rl/walker2d/medium-v0
 dataset_kwargs: {}
 detector: rnd
+detector_best_episodes: null
 detector_fit_kwargs: null
 detector_kwargs: null
 divergence_check_interval: 100
@@ -15,12 +17,14 @@ gamma: 0.99
 learning_rate: 0.0003
 max_abs_q: 1000000.0
 n_timesteps: 30000
+normalize_observations: null
 policy: MlpPolicy
 policy_kwargs:
   net_arch:
   - 256
   - 256
 seed: 1
+setting: paper
 target_entropy: auto
 target_penalty: 0.1
 target_penalty_clip: 10.0

@@ -1,4 +1,5 @@
 actor_penalty: 0.1
+actor_penalty_floor: null
 actor_weighting: next
 batch_size: 256
 calibration: auto
@@ -9,15 +10,18 @@ dataset:
 dataset_kwargs:
   normalize_observations: true
 detector: vae
+detector_best_episodes: null
 detector_fit_kwargs: null
 detector_kwargs:
   n_samples: 1
 divergence_check_interval: 100
+ent_coef: null
 fused_optimizers: true
 gamma: 0.99
 learning_rate: 0.0003
 max_abs_q: 1000000.0
 n_timesteps: 30000
+normalize_observations: null
 policy: MlpPolicy
 policy_delay: 2
 policy_kwargs:
@@ -25,6 +29,7 @@ policy_kwargs:
   - 256
   - 256
 seed: 2
+setting: paper
 target_noise_clip: 0.5
 target_penalty: 0.0
 target_penalty_clip: 10.0
