@@ -247,3 +247,13 @@ def test_the_offline_log_says_its_speed_is_in_gradient_steps(tmp_path: Path) -> 
     model.learn(20, log_interval=10)
     columns = pd.read_csv(tmp_path / "progress.csv").columns
     assert "time/gradient_steps_per_second" in columns and "time/fps" not in columns
+
+
+def test_a_one_env_buffer_that_has_not_wrapped_around_keeps_its_order() -> None:
+    sac = SAC("MlpPolicy", "Pendulum-v1", learning_starts=50, seed=1, device="cpu", policy_kwargs={"net_arch": [8]})
+    buffer = sac.learn(250).replay_buffer
+    assert buffer is not None and not buffer.full and buffer.pos == 250
+    data = OfflineReplayBuffer.from_sb3(buffer, device="cpu")
+    np.testing.assert_array_equal(data.observations.numpy(), buffer.observations[:250, 0])
+    np.testing.assert_array_equal(data.actions.numpy(), buffer.actions[:250, 0])
+    assert (data.stats.n_episodes, data.stats.n_truncations, data.stats.n_terminations) == (2, 2, 0)
