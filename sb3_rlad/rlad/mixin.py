@@ -17,15 +17,7 @@ from sb3_rlad.common.validation import is_finite_number, is_share, is_whole_numb
 from sb3_rlad.detectors import BaseDetector, DetectorFileError, load_detector, make_detector
 from sb3_rlad.detectors.inputs import DetectorData
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY, registered_detector
-from sb3_rlad.rlad.setting import (
-    RECOMMENDED_DETECTOR,
-    RECOMMENDED_DETECTOR_KWARGS,
-    SETTING_TERMS,
-    SETTINGS,
-    Setting,
-    recommended_terms,
-    terminal_share,
-)
+from sb3_rlad.rlad.setting import SETTING_TERMS, Setting, setting_values, terminal_share
 from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
 
 ActorWeighting = Literal["next", "current", "none"]
@@ -138,37 +130,26 @@ class RLADMixin(OfflineAlgorithm):
         ent_coef: float | str | None = None,
         **kwargs: Any,
     ):
-        if setting not in SETTINGS:
-            raise ValueError(f"setting must be one of {', '.join(SETTINGS)}, got {setting!r}")
         if actor_weighting not in ("next", "current", "none"):
             raise ValueError(f"actor_weighting must be 'next', 'current' or 'none', got {actor_weighting!r}")
-        terms = SETTING_TERMS[setting]
+        dataset = kwargs.get("dataset")
+        buffer = None if dataset is None else as_offline_buffer(dataset, kwargs.get("device", "auto"))
+        given = {"detector": detector, "detector_kwargs": detector_kwargs, "weight_fn": weight_fn,
+                 "actor_penalty": actor_penalty, "normalize_observations": normalize_observations,
+                 "ent_coef": ent_coef}  # fmt: skip
+        stats = None if buffer is None else buffer.stats
+        values, chosen = setting_values(setting, stats, given, self.entropy_from_data)
         self.setting = setting
-        if normalize_observations is None:
-            normalize_observations = terms.normalize_observations
-        self.normalize_observations = normalize_observations
-        if kwargs.get("dataset") is not None:
-            kwargs["dataset"] = self._setting_dataset(kwargs["dataset"], kwargs.get("device", "auto"))
-        data_terms = None if kwargs.get("dataset") is None else recommended_terms(kwargs["dataset"].stats)
-        if actor_penalty is None:
-            actor_penalty = "auto" if setting == "recommended" else 0.0
-        chosen = {}  # the values the data's rule chose
-        if actor_penalty == "auto":
-            # Without a dataset (SB3's load() builds the model so) the zip's value replaces it
-            actor_penalty = 0.0 if data_terms is None else data_terms.actor_penalty
-            chosen["actor_penalty"] = actor_penalty
-        if ent_coef is None and setting == "recommended" and self.entropy_from_data and data_terms is not None:
-            ent_coef = chosen["ent_coef"] = data_terms.ent_coef
-        if ent_coef is not None:
+        self.normalize_observations = values["normalize_observations"]
+        if buffer is not None:
+            kwargs["dataset"] = self._setting_dataset(buffer, kwargs.get("device", "auto"))
+        if values["ent_coef"] is not None:
             if not _host_takes(type(self), "ent_coef"):
                 raise ValueError(f"{type(self).__name__} has no entropy coefficient: ent_coef must be left out")
-            kwargs["ent_coef"] = ent_coef
-        detector = terms.detector if detector is None else detector
-        if detector_kwargs is None and setting == "recommended" and detector == RECOMMENDED_DETECTOR:
-            detector_kwargs = dict(RECOMMENDED_DETECTOR_KWARGS)
-        weight_fn = terms.weight_fn if weight_fn is None else weight_fn
-        _check_penalties(actor_penalty, actor_penalty_floor, target_penalty, target_penalty_clip)
-        self.actor_penalty = float(actor_penalty)
+            kwargs["ent_coef"] = values["ent_coef"]
+        detector, detector_kwargs, weight_fn = values["detector"], values["detector_kwargs"], values["weight_fn"]
+        _check_penalties(values["actor_penalty"], actor_penalty_floor, target_penalty, target_penalty_clip)
+        self.actor_penalty = float(values["actor_penalty"])
         self.actor_penalty_floor = None if actor_penalty_floor is None else float(actor_penalty_floor)
         self.target_penalty = float(target_penalty)
         self.target_penalty_clip = float(target_penalty_clip)
@@ -190,7 +171,7 @@ class RLADMixin(OfflineAlgorithm):
         self.detector_kwargs = detector_kwargs or {}
         self.detector_fit_kwargs = detector_fit_kwargs or {}
         if detector_best_episodes is None:
-            detector_best_episodes = 1.0 if self.detector_name is None else terms.detector_best_episodes
+            detector_best_episodes = 1.0 if self.detector_name is None else SETTING_TERMS[setting].detector_best_episodes
         _check_best_episodes(detector_best_episodes, fitted_detector=self.detector_name is None)
         self.detector_best_episodes = float(detector_best_episodes)
         self.detector: BaseDetector | None = None
@@ -205,10 +186,10 @@ class RLADMixin(OfflineAlgorithm):
             except ValueError as error:
                 raise ValueError(f"detector_fit_kwargs: {error}") from error
         super().__init__(policy, env, **kwargs)
-        if data_terms is not None and chosen and self.verbose >= 1:
-            values = ", ".join(f"{name}={value:g}" for name, value in chosen.items())
+        if chosen and self.verbose >= 1:
+            rule = ", ".join(f"{name}={value:g}" for name, value in chosen.items())
             share = terminal_share(self.dataset.stats)
-            print(f"{self.dataset.dataset_name}: {share:.0%} of its episodes end in a termination, so {values}")
+            print(f"{self.dataset.dataset_name}: {share:.0%} of its episodes end in a termination, so {rule}")
 
     def set_dataset(self, dataset: Any) -> None:
         """

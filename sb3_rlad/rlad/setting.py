@@ -84,3 +84,39 @@ def recommended_terms(stats: DatasetStatistics) -> DataTerms:
     if terminal_share(stats) >= TERMINAL_SHARE_THRESHOLD:
         return DataTerms(actor_penalty=1.0, ent_coef=0.01)
     return DataTerms(actor_penalty=0.1, ent_coef=0.05)
+
+
+def setting_values(
+    setting: Setting, stats: DatasetStatistics | None, given: dict[str, Any], entropy_from_data: bool
+) -> tuple[dict[str, Any], dict[str, float]]:
+    """
+    Fill in the RLAD arguments an RLAD class was not given (None) from its setting.
+
+    :param setting: ``"recommended"`` or ``"paper"``
+    :param stats: The dataset's statistics (None: a model being loaded, whose zip holds the values)
+    :param given: ``detector``, ``detector_kwargs``, ``weight_fn``, ``actor_penalty`` (a number, ``"auto"`` or None),
+        ``normalize_observations`` and ``ent_coef`` as given
+    :param entropy_from_data: Whether the host's entropy coefficient follows the data's rule
+    :return: The values, and those of them that the data's rule chose
+    """
+    if setting not in SETTINGS:
+        raise ValueError(f"setting must be one of {', '.join(SETTINGS)}, got {setting!r}")
+    terms, recommended = SETTING_TERMS[setting], setting == "recommended"
+    values = dict(given)
+    for name in ("detector", "weight_fn", "normalize_observations"):
+        if values[name] is None:
+            values[name] = getattr(terms, name)
+    if values["detector_kwargs"] is None and recommended and values["detector"] == RECOMMENDED_DETECTOR:
+        values["detector_kwargs"] = dict(RECOMMENDED_DETECTOR_KWARGS)
+    if values["actor_penalty"] is None:
+        values["actor_penalty"] = "auto" if recommended else 0.0
+    data = None if stats is None else recommended_terms(stats)
+    chosen: dict[str, float] = {}
+    if values["actor_penalty"] == "auto":
+        # Without a dataset (SB3's load() builds the model so) the zip's value replaces it
+        values["actor_penalty"] = 0.0 if data is None else data.actor_penalty
+        if data is not None:
+            chosen["actor_penalty"] = data.actor_penalty
+    if values["ent_coef"] is None and recommended and entropy_from_data and data is not None:
+        values["ent_coef"] = chosen["ent_coef"] = data.ent_coef
+    return values, chosen
