@@ -3,6 +3,7 @@
 import re
 import runpy
 import shlex
+import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -257,3 +258,16 @@ def test_a_one_env_buffer_that_has_not_wrapped_around_keeps_its_order() -> None:
     np.testing.assert_array_equal(data.observations.numpy(), buffer.observations[:250, 0])
     np.testing.assert_array_equal(data.actions.numpy(), buffer.actions[:250, 0])
     assert (data.stats.n_episodes, data.stats.n_truncations, data.stats.n_terminations) == (2, 2, 0)
+
+
+def test_train_help_answers_without_importing_torch() -> None:
+    """What makes ``python -m sb3_rlad.train --help`` answer in a fraction of a second instead of 10-18 s."""
+    code = (
+        "import contextlib, io, sys\n"
+        "from sb3_rlad import train\n"
+        "with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):\n"
+        "    train.main(['--help'])\n"
+        "print(sorted({name.split('.')[0] for name in sys.modules} & {'torch', 'stable_baselines3', 'minari'}))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "[]"
