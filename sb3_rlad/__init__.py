@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from sb3_rlad.common.reference_scores import ReferenceScores
     from sb3_rlad.cql import CQL
     from sb3_rlad.iql import IQL
+    from sb3_rlad.rebrac import ReBRAC
     from sb3_rlad.rlad_bear import RLADBEAR
     from sb3_rlad.rlad_cql import RLADCQL
     from sb3_rlad.rlad_crossq import RLADCrossQ
@@ -44,6 +45,7 @@ _EXPORTS = {
     "OfflineSAC": "sb3_rlad.sac",
     "OfflineTD3": "sb3_rlad.td3",
     "TD3BC": "sb3_rlad.td3_bc",
+    "ReBRAC": "sb3_rlad.rebrac",
 }
 
 # Read version from file
@@ -69,6 +71,7 @@ __all__ = [
     "OfflineSAC",
     "OfflineTD3",
     "RLADCrossQ",
+    "ReBRAC",
     "ReferenceScores",
 ]
 

@@ -15,6 +15,7 @@ from sb3_rlad.cql import CQL
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.iql import IQL
+from sb3_rlad.rebrac import ReBRAC
 from sb3_rlad.rlad_bear import RLADBEAR
 from sb3_rlad.rlad_cql import RLADCQL
 from sb3_rlad.rlad_crossq import RLADCrossQ
@@ -193,7 +194,9 @@ CQL_SETTINGS = {"bc_steps": 2, "lagrange_threshold": 1.0, "cql_n_actions": 3}
 BEAR_SETTINGS = {"warmup_steps": 2, "ent_coef": "auto", "n_target_samples": 3, "n_mmd_samples": 2}
 
 
-@pytest.mark.parametrize("algo", [RLADTD3, TD3BC, RLADTQC, RLADCrossQ, RLADCQL, RLADBEAR, BC, GaussianBC, IQL, CQL, BEAR])
+@pytest.mark.parametrize(
+    "algo", [RLADTD3, TD3BC, ReBRAC, RLADTQC, RLADCrossQ, RLADCQL, RLADBEAR, BC, GaussianBC, IQL, CQL, BEAR]
+)
 def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineReplayBuffer, svdd: DeepSVDD, algo: type) -> None:
     """TD3's and CrossQ's two graphs (with and without the delayed actor update), TQC's, CQL's and the baselines'
     against the eager step."""
@@ -203,6 +206,8 @@ def test_compiled_update_of_other_hosts_is_the_eager_update(pendulum: OfflineRep
         kwargs.update(CQL_SETTINGS)
     if issubclass(algo, BEAR):
         kwargs.update(BEAR_SETTINGS)
+    if algo is ReBRAC:
+        kwargs.update(actor_beta=0.2, critic_beta=0.5)
     if algo is RLADCrossQ:
         kwargs["policy_delay"] = 2  # two actor updates in 5 steps: the second one past the batch renorm's warm-up
     extra: dict[type, dict[str, Any]] = {RLADTQC: {"n_quantiles": 5}, RLADCrossQ: {"renorm_warmup_steps": 0}}

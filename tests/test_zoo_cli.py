@@ -112,14 +112,16 @@ def test_resolution_order_and_defaults(conf: Path) -> None:
 def test_zoo_configs_cover_the_paper_tasks(algo: str) -> None:
     entries = yaml.safe_load((ZOO_CONFIGS / f"{algo}.yml").read_text())
     assert set(entries) == {"default", *PAPER_TASKS}
+    own = {"rebrac": (1024, 1e-3, [256, 256, 256])}  # ReBRAC's recipe: large batches, deeper networks
+    batch_size, learning_rate, net_arch = own.get(algo, (256, 3e-4, [256, 256]))
     for key in entries:
         hyperparams = resolve_hyperparams(algo, key)
-        assert hyperparams["batch_size"] == 256
+        assert hyperparams["batch_size"] == batch_size
     mujoco = resolve_hyperparams(algo, "mini-d4rl/hopper/medium-expert-v0")
     assert mujoco["n_timesteps"] == 1_000_000
     assert mujoco["dataset"] == ["mini-d4rl/hopper/medium-v0", "mini-d4rl/hopper/expert-v0"]
     if algo != "rlad_crossq":  # CrossQ keeps its own architecture and learning rate
-        assert mujoco["learning_rate"] == 3e-4 and mujoco["policy_kwargs"]["net_arch"] == [256, 256]
+        assert mujoco["learning_rate"] == learning_rate and mujoco["policy_kwargs"]["net_arch"] == net_arch
 
 
 RLAD_HOSTS = ("rlad_sac", "rlad_td3", "rlad_tqc", "rlad_crossq", "rlad_cql", "rlad_bear")

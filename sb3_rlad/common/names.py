@@ -19,6 +19,7 @@ ALGORITHM_CLASSES: dict[str, str] = {
     "sac": "sb3_rlad.sac:OfflineSAC",
     "td3": "sb3_rlad.td3:OfflineTD3",
     "td3_bc": "sb3_rlad.td3_bc:TD3BC",
+    "rebrac": "sb3_rlad.rebrac:ReBRAC",
     "bc": "sb3_rlad.bc:BC",
     "gaussian_bc": "sb3_rlad.bc:GaussianBC",
     "iql": "sb3_rlad.iql:IQL",

@@ -277,9 +277,13 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         self.policy.set_training_mode(True)
         self._update_learning_rate(self._optimizers())
         self._adam_tensors = []  # taken again, with this call's learning rates, at the first compiled step
-        buffer = self.replay_buffer if isinstance(self.replay_buffer, MixedReplayBuffer) else self.dataset
         for _ in range(gradient_steps):
-            self._gradient_step(buffer.sample(batch_size))
+            self._gradient_step(self._sample_batch(batch_size))
+
+    def _sample_batch(self, batch_size: int) -> ReplayBufferSamples:
+        """:return: One batch of the replay buffer: the dataset's, with the online transitions when fine-tuning"""
+        buffer = self.replay_buffer if isinstance(self.replay_buffer, MixedReplayBuffer) else self.dataset
+        return buffer.sample(batch_size)
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         """One update of the algorithm on a batch, logged with :meth:`record_update`."""

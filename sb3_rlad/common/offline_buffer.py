@@ -2,9 +2,10 @@
 
 import copy
 import dataclasses
+import functools
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import gymnasium as gym
 import minari
@@ -45,7 +46,25 @@ from sb3_rlad.common.env_util import make_env
 from sb3_rlad.common.reference_scores import ReferenceScores
 from sb3_rlad.common.validation import is_share
 
-__all__ = ["DatasetStatistics", "DatasetTransforms", "OfflineReplayBuffer", "TransformOptions", "TransitionChunk"]
+__all__ = [
+    "DatasetStatistics",
+    "DatasetTransforms",
+    "OfflineReplayBuffer",
+    "SamplesWithNextActions",
+    "TransformOptions",
+    "TransitionChunk",
+]
+
+
+class SamplesWithNextActions(NamedTuple):
+    """SB3's batch fields, and the dataset's action at each next observation (what ReBRAC's target penalty needs)."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    next_observations: th.Tensor
+    dones: th.Tensor
+    rewards: th.Tensor
+    next_actions: th.Tensor
 
 
 class OfflineReplayBuffer(ReplayBuffer):
@@ -344,6 +363,28 @@ class OfflineReplayBuffer(ReplayBuffer):
     def sample_rows(self, batch_size: int) -> th.Tensor:
         """:return: ``batch_size`` stored rows drawn uniformly with replacement, shape (batch_size, row_width)"""
         return self._data[th.randint(self.buffer_size, (batch_size,), device=self.device)]
+
+    def sample_with_next_actions(self, batch_size: int) -> "SamplesWithNextActions":
+        """
+        Sample as :meth:`sample` does (the same random draws), with the dataset's action at each next state.
+
+        :param batch_size: Number of transitions
+        :return: The batch and its ``next_actions`` (:attr:`next_actions`)
+        """
+        indices = th.randint(self.buffer_size, (batch_size,), device=self.device)
+        obs, next_obs, actions, rewards, dones = self._split(self._data[indices])
+        return SamplesWithNextActions(obs, actions, next_obs, dones, rewards, self.next_actions[indices])
+
+    @functools.cached_property
+    def next_actions(self) -> th.Tensor:
+        """
+        :return: The dataset's action at each transition's next state: the next row's within an episode, the row's
+            own at an episode's last step (a terminal one is never bootstrapped from), shape (n, action_dim)
+        """
+        ends = np.cumsum(self.stats.episode_lengths) - 1
+        following = np.arange(1, self.buffer_size + 1)
+        following[ends] = ends
+        return self.actions[th.as_tensor(following, device=self.device)]
 
     def as_samples(self, rows: th.Tensor) -> ReplayBufferSamples:
         """:return: Rows of the buffer's layout as SB3's batch"""

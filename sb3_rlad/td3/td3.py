@@ -19,10 +19,10 @@ class OfflineTD3(OfflineAlgorithm, TD3):
     Twin Delayed DDPG (https://arxiv.org/abs/1802.09477) trained purely offline: SB3's TD3 update on batches of
     the dataset, parameter for parameter (with ``fused_optimizers=False``, bit for bit).
 
-    The update is written once, in :meth:`_update`, with the actor loss as a hook (:meth:`_actor_loss`, which
-    TD3+BC changes); ``compile_update`` runs that same function compiled (two graphs: with and without the
-    delayed actor update; the target policy noise is drawn outside them, from the same random stream as the
-    eager step).
+    The update is written once, in :meth:`_update`, with the bootstrap value and the actor loss as hooks
+    (:meth:`_next_value`, which ReBRAC changes, and :meth:`_actor_loss`, which TD3+BC and ReBRAC change);
+    ``compile_update`` runs that same function compiled (two graphs: with and without the delayed actor update; the
+    target policy noise is drawn outside them, from the same random stream as the eager step).
 
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, ...)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
@@ -89,9 +89,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
             noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
             next_actions = (self.actor_target(data.next_observations) + noise).clamp(-1, 1)
             weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
-            next_q_values, _ = th.min(
-                th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True
-            )
+            next_q_values = self._next_value(data, next_actions)
             if target_penalty is not None:
                 next_q_values = next_q_values - target_penalty
             target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_q_values
@@ -105,6 +103,15 @@ class OfflineTD3(OfflineAlgorithm, TD3):
             descend(actor_loss, actor_optimizer)
             losses["actor_loss"] = actor_loss.detach()
         return losses, th.cat(current_q_values, dim=1).detach()
+
+    def _next_value(self, data: ReplayBufferSamples, next_actions: th.Tensor) -> th.Tensor:
+        """
+        :param data: The batch
+        :param next_actions: The smoothed target actions a'
+        :return: The value the target bootstraps from, ``min_j Q'_j(s', a')``, shape (batch, 1)
+        """
+        next_q_values, _ = th.min(th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
+        return next_q_values
 
     def _actor_loss(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
         """
