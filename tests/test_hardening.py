@@ -159,7 +159,8 @@ def test_actions_outside_the_action_space_are_refused() -> None:
     actions[7, 0] = 2.96
     with pytest.raises(
         ValueError,
-        match=r"Dataset arrays: 1 actions lie outside the action space \[-1, 1\], the first at row 7, column 0: 2.96",
+        match=r"Dataset arrays: 1 actions lie outside \[-1, 1\], the first at row 7, column 0: 2.96; are they another "
+        r"space's actions, or unclipped ones\?",
     ):
         OfflineReplayBuffer.from_arrays(
             observations=dataset.observations.numpy(), actions=actions, rewards=dataset.rewards.numpy().ravel(),
