@@ -604,3 +604,18 @@ def test_a_minari_nan_termination_is_refused_by_episode(pendulum_files: tuple[Pa
     assert json.loads(metadata_file.read_text())["total_episodes"] >= 1
     with pytest.raises(ValueError, match=rf"{PENDULUM_DATASET_ID} episode 0: 'terminations' holds nan at row 7"):
         OfflineReplayBuffer.from_minari(PENDULUM_DATASET_ID, device="cpu")
+
+
+# Each example rewrites the same two fields of the fixture's file
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(low=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=5), st.booleans()))
+def test_reference_scores_that_normalize_nothing_are_refused_by_field(pendulum_files: tuple[Path, Path], low: Any) -> None:
+    _, metadata_file = pendulum_files
+    metadata = json.loads(metadata_file.read_text())
+    metadata["ref_min_score"] = low
+    metadata["ref_max_score"] = low if isinstance(low, float) and np.isfinite(low) else -150.0
+    metadata_file.write_text(json.dumps(metadata))
+    message = "normalizes no score" if isinstance(low, float) and np.isfinite(low) else "ref_min_score must be a finite"
+    with pytest.raises(ValueError, match=rf"^Minari dataset '{PENDULUM_DATASET_ID}': .*{message}"):
+        OfflineReplayBuffer.from_minari(PENDULUM_DATASET_ID, device="cpu")

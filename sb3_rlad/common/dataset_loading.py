@@ -114,10 +114,22 @@ def minari_source(dataset: minari.MinariDataset) -> DataSource:
     metadata = dataset.storage.metadata
     reference_scores = None
     if metadata.get("ref_min_score") is not None and metadata.get("ref_max_score") is not None:
-        reference_scores = ReferenceScores(
-            float(metadata["ref_min_score"]), float(metadata["ref_max_score"]), f"Minari metadata of {name}"
-        )
+        low, high = (_reference_score(name, metadata, key) for key in ("ref_min_score", "ref_max_score"))
+        if low == high:
+            raise ValueError(
+                f"Minari dataset '{name}': ref_min_score and ref_max_score are both {low:g}, which normalizes no score"
+            )
+        reference_scores = ReferenceScores(low, high, f"Minari metadata of {name}")
     return DataSource(name, chunks, obs_space, action_space, dataset.spec.env_spec, reference_scores)
+
+
+def _reference_score(name: str, metadata: dict[str, Any], key: str) -> float:
+    """:return: A reference return of a dataset's metadata, refused unless it is a finite number"""
+    value = metadata[key]
+    number = float(value) if isinstance(value, int | float) and not isinstance(value, bool) else float("nan")
+    if not np.isfinite(number):
+        raise ValueError(f"Minari dataset '{name}': {key} must be a finite number, got {value!r}")
+    return number
 
 
 def _minari_chunk(
