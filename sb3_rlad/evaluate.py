@@ -16,6 +16,7 @@ import numpy as np
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
+from sb3_rlad.common.names import normalized_dataset_id
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.overrides import ConfigError, set_num_threads
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
@@ -120,6 +121,10 @@ def evaluate_run(args: argparse.Namespace) -> tuple[float, float]:
     """
     if args.n_episodes < 1:
         raise ConfigError(f"-n/--n-episodes must be a positive number of episodes, got {args.n_episodes}")
+    try:
+        args.env = normalized_dataset_id(args.env)
+    except ValueError as error:
+        raise ConfigError(str(error)) from error
     folder = run_folder(Path(args.folder), args.algo, args.env, args.exp_id)
     path = model_path(folder, args.env, args.load_best, args.load_checkpoint)
     config = run_config(folder)

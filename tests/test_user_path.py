@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch as th
+import yaml
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
@@ -271,3 +272,18 @@ def test_train_help_answers_without_importing_torch() -> None:
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "[]"
+
+
+def test_a_dataset_id_is_normalized_before_it_names_a_run(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    make_pendulum_dataset(n_steps=2000, seed=0)
+    conf = tmp_path / "tiny.yml"
+    conf.write_text(yaml.safe_dump({"default": {"n_timesteps": 20, "policy": "MlpPolicy", "batch_size": 32}}))
+    common = ["--algo", "sac", "-n", "20", "--eval-freq", "0", "-f", str(tmp_path / "logs"), "--seed", "0", "-conf",
+              str(conf), "--verbose", "0"]  # fmt: skip
+    folder = train.main(["--env", "sb3-rlad/../sb3-rlad/./pendulum/random-v0", *common])
+    assert folder.name == "sb3-rlad-pendulum-random-v0_1"
+    for escaping in ("../sb3-rlad/pendulum/random-v0", "/tmp/x", ".."):
+        with pytest.raises(SystemExit) as exit_status:
+            train.main(["--env", escaping, *common])
+        assert exit_status.value.code == 2
+        assert f"The dataset id {escaping!r} points outside the Minari root" in capsys.readouterr().err

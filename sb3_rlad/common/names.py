@@ -1,5 +1,7 @@
 """What the command lines name before they import an algorithm: the algorithms' classes and the embedded dataset."""
 
+import posixpath
+
 # The embedded default dataset (python -m sb3_rlad.datasets make pendulum)
 PENDULUM_DATASET_ID = "sb3-rlad/pendulum/random-v0"
 
@@ -26,3 +28,16 @@ ALGORITHM_CLASSES: dict[str, str] = {
     "cql": "sb3_rlad.cql:CQL",
     "bear": "sb3_rlad.bear:BEAR",
 }
+
+
+def normalized_dataset_id(dataset_id: str) -> str:
+    """
+    :param dataset_id: A Minari dataset id as given (``"sb3-rlad/../sb3-rlad/pendulum/random-v0"``)
+    :return: The id with its ``.`` and ``..`` segments resolved (``"sb3-rlad/pendulum/random-v0"``), the name of its
+        zoo entry and run folders
+    :raise ValueError: For an id that leaves the Minari root
+    """
+    normal = posixpath.normpath(dataset_id)
+    if normal in (".", "..") or normal.startswith(("/", "../")):
+        raise ValueError(f"The dataset id {dataset_id!r} points outside the Minari root")
+    return normal

@@ -18,6 +18,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 
 from sb3_rlad.common.callbacks import OfflineEvalCallback
 from sb3_rlad.common.env_util import UnsafeEnvSpecError
+from sb3_rlad.common.names import normalized_dataset_id
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.safe_load import ModelClassError, UnsafeModelFileError
@@ -80,6 +81,10 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
     :return: The run's fully resolved hyperparameters: the zoo entry, ``-params``, the offline flags and the seed
     :raise ConfigError: For flags that cannot make a run (step and episode counts, RLAD flags on a baseline, ...)
     """
+    try:
+        args.env = normalized_dataset_id(args.env)
+    except ValueError as error:
+        raise ConfigError(str(error)) from error
     overrides = dict(args.hyperparams or {})
     agent_keys = sorted(set(overrides) - {"finetune_kwargs"})
     continued = "-i/--trained-agent continues an agent with its own hyperparameters"
