@@ -290,3 +290,9 @@ def test_a_dataset_of_an_sb3_agent_with_noisy_actions(tmp_path: Path, capsys: py
     assert 0.2 < noise.std() < 0.4 and np.abs(buffer.actions.numpy()).max() <= 1.0
     assert main([*argv, "--trust-files", "--noise", "-1", "--overwrite"]) == 2
     assert "noise must be a finite number >= 0, got -1.0" in capsys.readouterr().err
+
+
+def test_the_pendulum_preset_takes_the_namespace(capsys: pytest.CaptureFixture) -> None:
+    assert main(["make", "pendulum", "--steps", "400", "--namespace", "mine"]) == 0
+    assert "mine/pendulum/random-v0" in minari.list_local_datasets()
+    assert PENDULUM_DATASET_ID not in minari.list_local_datasets()

@@ -21,7 +21,7 @@ from sb3_rlad.common.safe_load import UnsafeModelFileError
 from sb3_rlad.datasets.d4rl_protocol import LEVELS, build_d4rl_datasets
 from sb3_rlad.datasets.d4rl_protocol import dataset_id as level_dataset_id
 from sb3_rlad.datasets.from_policy import build_policy_dataset
-from sb3_rlad.datasets.pendulum import PENDULUM_DATASET_ID, make_pendulum_dataset
+from sb3_rlad.datasets.pendulum import make_pendulum_dataset
 from sb3_rlad.datasets.writing import dataset_exists
 
 
@@ -80,10 +80,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _make_pendulum(args: argparse.Namespace) -> str:
-    if dataset_exists(PENDULUM_DATASET_ID) and not args.overwrite:
-        print(f"{PENDULUM_DATASET_ID} already exists; loading it (--overwrite rebuilds it)")
-        return PENDULUM_DATASET_ID
-    return make_pendulum_dataset(n_steps=args.steps, seed=args.seed, overwrite=args.overwrite).spec.dataset_id
+    new_id = level_dataset_id(args.namespace, "Pendulum-v1", "random")
+    if dataset_exists(new_id) and not args.overwrite:
+        print(f"{new_id} already exists; loading it (--overwrite rebuilds it)")
+        return new_id
+    return make_pendulum_dataset(new_id, n_steps=args.steps, seed=args.seed, overwrite=args.overwrite).spec.dataset_id
 
 
 def _make_d4rl(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, minari.MinariDataset]:
