@@ -6,6 +6,7 @@ datasets (property-based, with Hypothesis).
 import json
 import re
 import stat
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -619,3 +620,30 @@ def test_reference_scores_that_normalize_nothing_are_refused_by_field(pendulum_f
     message = "normalizes no score" if isinstance(low, float) and np.isfinite(low) else "ref_min_score must be a finite"
     with pytest.raises(ValueError, match=rf"^Minari dataset '{PENDULUM_DATASET_ID}': .*{message}"):
         OfflineReplayBuffer.from_minari(PENDULUM_DATASET_ID, device="cpu")
+
+
+@SETTINGS
+@given(
+    bound=st.sampled_from([float("inf"), 0.0]),
+    dimension=st.integers(0, 2),
+)
+def test_action_spaces_a_policy_cannot_squash_into_are_refused_up_front(bound: float, dimension: int) -> None:
+    """Infinite or equal bounds in one dimension (low = -bound, high = bound; gymnasium itself refuses NaN)."""
+    low, high = -np.ones(3, np.float32), np.ones(3, np.float32)
+    low[dimension], high[dimension] = -bound, bound
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # gymnasium's own warning about such bounds
+        space = gym.spaces.Box(low, high, dtype=np.float32)
+    arrays: dict[str, Any] = _arrays()
+    arrays["actions"] = np.zeros((len(arrays["actions"]), 3), np.float32)
+    with pytest.raises(ValueError, match=r"^arrays: the action space .* must have at least one dimension and finite bounds"):
+        OfflineReplayBuffer.from_arrays(**arrays, observation_space=OBS_SPACE, action_space=space, device="cpu")
+
+
+def test_an_observation_space_without_dimensions_is_refused_up_front() -> None:
+    arrays: dict[str, Any] = _arrays()
+    arrays["observations"] = arrays["next_observations"] = np.zeros((len(arrays["actions"]), 0), np.float32)
+    with pytest.raises(ValueError, match=r"^arrays: the observation space .* has no dimension$"):
+        OfflineReplayBuffer.from_arrays(
+            **arrays, observation_space=gym.spaces.Box(-1, 1, (0,)), action_space=ACTION_SPACE, device="cpu"
+        )

@@ -224,6 +224,14 @@ def check_spaces(name: str, observation_space: spaces.Space, action_space: space
     """:return: The flat observation and action spaces the buffer holds"""
     if not isinstance(action_space, spaces.Box):
         raise ValueError(f"{name}: only continuous Box action spaces are supported, got {action_space}")
+    low, high = action_space.low, action_space.high
+    if action_space.shape in ((), (0,)) or not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(low < high)):
+        raise ValueError(
+            f"{name}: the action space {action_space} must have at least one dimension and finite bounds with low < high "
+            "in each (the policies squash their actions into them)"
+        )
+    if isinstance(observation_space, spaces.Box) and int(np.prod(observation_space.shape)) == 0:
+        raise ValueError(f"{name}: the observation space {observation_space} has no dimension")
     if isinstance(observation_space, spaces.Dict):
         for key, subspace in observation_space.spaces.items():
             if not isinstance(subspace, spaces.Box | spaces.Dict) or is_image_space(subspace, check_channels=False):
