@@ -1,0 +1,22 @@
+alpha: 2.5
+batch_size: 256
+compile_update: auto
+dataset: mini-d4rl/hopper/expert-v0
+dataset_kwargs:
+  normalize_observations: true
+divergence_check_interval: 100
+fused_optimizers: true
+gamma: 0.99
+learning_rate: 0.0003
+max_abs_q: 1000000.0
+n_timesteps: 30000
+policy: MlpPolicy
+policy_delay: 2
+policy_kwargs:
+  net_arch:
+  - 256
+  - 256
+seed: 1
+target_noise_clip: 0.5
+target_policy_noise: 0.2
+tau: 0.005
