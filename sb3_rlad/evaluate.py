@@ -22,7 +22,7 @@ from sb3_rlad.common.overrides import ConfigError, set_num_threads
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import dataset_ids, load_yaml
-from sb3_rlad.zoo.experiment import UNTRUSTED_FILE_ERRORS
+from sb3_rlad.zoo.experiment import UNTRUSTED_FILE_ERRORS, load_algorithm
 from sb3_rlad.zoo.runs import CONFIG_FILE, checkpoints, latest_run_id, list_runs, run_slug
 
 
@@ -133,7 +133,7 @@ def evaluate_run(args: argparse.Namespace) -> tuple[float, float]:
     )
     env = Monitor(buffer.make_env())
     env.reset(seed=args.seed)
-    model = ALGOS[args.algo].load(path, env=env, device=args.device, verbose=0, trusted=args.trust_files)
+    model = load_algorithm(args.algo, path, env=env, device=args.device, verbose=0, trusted=args.trust_files)
     returns, _ = evaluate_policy(model, env, n_eval_episodes=args.n_episodes, deterministic=not args.stochastic,
                                  return_episode_rewards=True)  # fmt: skip
     scores = np.asarray(buffer.normalized_score(np.asarray(returns)))

@@ -287,3 +287,19 @@ def test_a_dataset_id_is_normalized_before_it_names_a_run(tmp_path: Path, capsys
             train.main(["--env", escaping, *common])
         assert exit_status.value.code == 2
         assert f"The dataset id {escaping!r} points outside the Minari root" in capsys.readouterr().err
+
+
+def test_evaluate_with_another_algorithms_name_says_which_algo_to_use(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    make_pendulum_dataset(n_steps=2000, seed=0)
+    conf = tmp_path / "tiny.yml"
+    conf.write_text(yaml.safe_dump({"default": {"n_timesteps": 20, "policy": "MlpPolicy", "batch_size": 32}}))
+    logs = tmp_path / "logs"
+    folder = train.main(["--algo", "sac", "--env", PENDULUM_DATASET_ID, "-n", "20", "--eval-freq", "0", "-f", str(logs),
+                         "--seed", "0", "-conf", str(conf), "--verbose", "0"])  # fmt: skip
+    (logs / "rlad_sac").mkdir()
+    folder.rename(logs / "rlad_sac" / folder.name)  # an OfflineSAC run filed as rlad_sac's
+    with pytest.raises(SystemExit) as exit_status:
+        evaluate.main(["-f", str(logs), "--algo", "rlad_sac", "--env", PENDULUM_DATASET_ID, "-n", "1"])
+    error = capsys.readouterr().err
+    assert exit_status.value.code == 2 and error.count("\n") == 1
+    assert "was saved by OfflineSAC, not by RLADSAC" in error and "(on the command line: --algo sac)" in error

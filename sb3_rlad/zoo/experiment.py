@@ -226,18 +226,29 @@ def _make_model(
             )
         except ValueError as error:  # the constructor's checks of a hyperparameter's value
             raise ConfigError(f"{args.algo}: {error}") from error
-    try:
-        model = algo_class.load(
-            start.model_path, dataset=buffer, device=args.device, verbose=args.verbose, trusted=args.trust_files
-        )
-    except ModelClassError as error:
-        names = [name for name, algorithm in ALGOS.items() if algorithm.__name__ == error.saved]
-        raise ConfigError(f"{error}" + (f" (on the command line: --algo {names[0]})" if names else "")) from error
+    model = load_algorithm(
+        args.algo, start.model_path, dataset=buffer, device=args.device, verbose=args.verbose, trusted=args.trust_files
+    )
     online = online_transitions_path(start.model_path)
     if model.finetune_start is not None and online.is_file():
         model.load_replay_buffer(online)
     model.set_random_seed(hyperparams["seed"] + model.num_timesteps)
     return model
+
+
+def load_algorithm(algo: str, path: Path, **kwargs: Any) -> OfflineAlgorithm:
+    """
+    :param algo: The ``--algo`` name
+    :param path: A model zip
+    :param kwargs: ``load()``'s arguments
+    :return: The model
+    :raise ConfigError: When another algorithm saved the zip, naming the ``--algo`` that loads it
+    """
+    try:
+        return ALGOS[algo].load(path, **kwargs)
+    except ModelClassError as error:
+        names = [name for name, algorithm in ALGOS.items() if algorithm.__name__ == error.saved]
+        raise ConfigError(f"{error}" + (f" (on the command line: --algo {names[0]})" if names else "")) from error
 
 
 def _callbacks(
