@@ -303,3 +303,12 @@ def test_evaluate_with_another_algorithms_name_says_which_algo_to_use(tmp_path: 
     error = capsys.readouterr().err
     assert exit_status.value.code == 2 and error.count("\n") == 1
     assert "was saved by OfflineSAC, not by RLADSAC" in error and "(on the command line: --algo sac)" in error
+
+
+def test_a_log_folder_that_is_a_file_is_refused_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    (tmp_path / "logs").write_text("my notes")
+    with pytest.raises(SystemExit) as exit_status:
+        train.main(["--algo", "sac", "--env", PENDULUM_DATASET_ID, "-f", str(tmp_path / "logs"), "--verbose", "0"])
+    assert exit_status.value.code == 2
+    assert f"-f/--log-folder {tmp_path / 'logs'} is a file, not a folder" in capsys.readouterr().err
+    assert (tmp_path / "logs").read_text() == "my notes"

@@ -85,6 +85,8 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
         args.env = normalized_dataset_id(args.env)
     except ValueError as error:
         raise ConfigError(str(error)) from error
+    if Path(args.log_folder).exists() and not Path(args.log_folder).is_dir():
+        raise ConfigError(f"-f/--log-folder {args.log_folder} is a file, not a folder")
     overrides = dict(args.hyperparams or {})
     agent_keys = sorted(set(overrides) - {"finetune_kwargs"})
     continued = "-i/--trained-agent continues an agent with its own hyperparameters"
