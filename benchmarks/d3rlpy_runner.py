@@ -9,8 +9,9 @@ so it never shares the project's environment); it imports d3rlpy, numpy and torc
 ``SPEC.json`` (written by ``peers.py``): ``dataset`` (the ``.npz``: ``observations, actions, rewards,
 terminals, timeouts`` in d3rlpy's ``MDPDataset`` layout, plus ``n_transitions``), ``config`` (a d3rlpy
 config class, ``"TD3PlusBCConfig"``), ``kwargs`` (its arguments; a ``*encoder_factory`` is given as a list
-of hidden units, an ``*optim_factory`` as ``{"cosine_t_max": n}``), ``steps``, ``seed``, ``threads`` and
-``output`` (a folder). The runner builds the ``MDPDataset``, checks that it holds exactly ``n_transitions``
+of hidden units or as ``{"hidden_units": [...], "use_layer_norm": true}``, an ``*optim_factory`` as
+``{"cosine_t_max": n}``), ``steps``, ``seed``, ``threads``, ``output`` (a folder) and optionally ``warmup_steps``
+(trained first, untimed). The runner builds the ``MDPDataset``, checks that it holds exactly ``n_transitions``
 transitions, builds the networks, then times ``fit(n_steps=steps)`` alone (one epoch, no logging, no
 evaluation) and writes ``policy.pt`` (``save_policy``: TorchScript of the greedy policy) and ``result.json``
 (``steps_per_s``, ``seconds``, ``transition_count``, ``d3rlpy_version``) in ``output``.
@@ -30,11 +31,13 @@ import torch as th
 
 def make_argument(key: str, value: Any) -> Any:
     """
-    :return: A config argument: an ``*encoder_factory`` given as hidden units is a ReLU MLP, an ``*optim_factory``
-        given as ``{"cosine_t_max": n}`` is Adam with a cosine decay to 0 over n steps; anything else as it is
+    :return: A config argument: an ``*encoder_factory`` given as hidden units (or as ``{"hidden_units": [...],
+        "use_layer_norm": bool}``) is a ReLU MLP, an ``*optim_factory`` given as ``{"cosine_t_max": n}`` is Adam with
+        a cosine decay to 0 over n steps; anything else as it is
     """
     if key.endswith("encoder_factory"):
-        return d3rlpy.models.VectorEncoderFactory(hidden_units=list(value))
+        encoder = value if isinstance(value, dict) else {"hidden_units": value}
+        return d3rlpy.models.VectorEncoderFactory(**encoder)
     if key.endswith("optim_factory"):
         schedule = d3rlpy.optimizers.CosineAnnealingLRFactory(T_max=value["cosine_t_max"])
         return d3rlpy.optimizers.AdamFactory(lr_scheduler_factory=schedule)
@@ -70,15 +73,8 @@ def load_dataset(path: Path) -> d3rlpy.dataset.MDPDataset:
     return dataset
 
 
-def main(spec_path: str) -> None:
-    spec = json.loads(Path(spec_path).read_text())
-    th.set_num_threads(spec["threads"])
-    d3rlpy.seed(spec["seed"])
-    dataset = load_dataset(Path(spec["dataset"]))
-    algo = make_config(spec["config"], spec["kwargs"]).create(device=False)
-    algo.build_with_dataset(dataset)
-    steps = spec["steps"]
-    start = time.perf_counter()
+def fit(algo: Any, dataset: d3rlpy.dataset.MDPDataset, steps: int) -> None:
+    """Train ``algo`` for ``steps`` gradient steps in one epoch, without logging or evaluation"""
     algo.fit(
         dataset,
         n_steps=steps,
@@ -86,6 +82,20 @@ def main(spec_path: str) -> None:
         logger_adapter=d3rlpy.logging.NoopAdapterFactory(),
         show_progress=False,
     )
+
+
+def main(spec_path: str) -> None:
+    spec = json.loads(Path(spec_path).read_text())
+    th.set_num_threads(spec["threads"])
+    d3rlpy.seed(spec["seed"])
+    dataset = load_dataset(Path(spec["dataset"]))
+    algo = make_config(spec["config"], spec["kwargs"]).create(device=False)
+    algo.build_with_dataset(dataset)
+    if spec.get("warmup_steps", 0):
+        fit(algo, dataset, spec["warmup_steps"])
+    steps = spec["steps"]
+    start = time.perf_counter()
+    fit(algo, dataset, steps)
     seconds = time.perf_counter() - start
     output = Path(spec["output"])
     algo.save_policy(str(output / "policy.pt"))

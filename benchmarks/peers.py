@@ -1,5 +1,6 @@
 """
-Peer check: this project's BC, TD3BC, CQL, IQL and BEAR against d3rlpy's implementations of the same algorithms.
+Peer check: this project's BC, TD3BC, ReBRAC, CQL, IQL and BEAR against d3rlpy's implementations of the same
+algorithms.
 
 Usage::
 
@@ -24,7 +25,9 @@ Both sides get the same data, budget and evaluation:
   episodes, D4RL normalized scores.
 - Speed: gradient steps per second of the training call alone (networks already built; no dataset
   building, no evaluation), one torch thread on both sides; ``--jobs`` runs share the cores, ours and
-  d3rlpy's alike.
+  d3rlpy's alike. ``--speed-only`` trains nothing to the end: it times ``--steps`` steps of each side after
+  ``--warmup-steps`` (ours eager and compiled, the compilation in the warm-up), one after the other in one
+  process, into ``peers_speed.md``.
 
 Verdicts: ``within spread`` when our mean score over seeds lies in d3rlpy's mean +- std (ddof=0, as the
 project's tables; with one seed that spread is a point); ``speed`` is our steps/s over d3rlpy's.
@@ -34,6 +37,9 @@ Differences that remain (the rest is matched):
 - Everywhere: d3rlpy samples a batch transition by transition in Python (ours: one tensor ``index_select``);
   d3rlpy updates the critic before the actor, SB3's SAC-based algorithms update the entropy coefficient first.
 - BC, TD3BC: none in the losses or networks (256x256 ReLU MLPs, tanh deterministic actor, Adam).
+- ReBRAC: none in the losses or networks (3x256, LayerNorm after each ReLU of the critics, the actor's Q divided
+  by its batch mean magnitude); the dataset's next action of an episode's last transition is d3rlpy's zero
+  padding row for an episode without termination (ours: the transition's own action).
 - CQL: without ``backup_entropy`` d3rlpy's target uses the policy's mean action at s' (ours: a sampled one);
   the fixed-alpha variant is d3rlpy's Lagrange one with alpha' frozen at 1 (``alpha_learning_rate=0``).
   A ``bc_steps`` warm start has no counterpart (refused).
@@ -127,6 +133,25 @@ def td3_bc_config(hyperparams: dict[str, Any]) -> tuple[str, dict[str, Any]]:
         "target_smoothing_sigma": hyperparams["target_policy_noise"],
         "target_smoothing_clip": hyperparams["target_noise_clip"],
         "alpha": hyperparams["alpha"],
+        "update_actor_interval": hyperparams["policy_delay"],
+    }
+
+
+def rebrac_config(hyperparams: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """:return: d3rlpy's ``ReBRACConfig`` matching our ``rebrac`` (LayerNorm critic as its reproduction's)"""
+    if not hyperparams["normalize_q"]:
+        raise ValueError("normalize_q must be True (d3rlpy's ReBRAC always divides Q by its mean magnitude)")
+    kwargs = common_kwargs(hyperparams)
+    layer_norm = bool((hyperparams.get("policy_kwargs") or {}).get("critic_layer_norm", True))
+    kwargs["critic_encoder_factory"] = {"hidden_units": kwargs["critic_encoder_factory"], "use_layer_norm": layer_norm}
+    return "ReBRACConfig", {
+        **kwargs,
+        "actor_learning_rate": learning_rate(hyperparams),
+        "critic_learning_rate": learning_rate(hyperparams),
+        "target_smoothing_sigma": hyperparams["target_policy_noise"],
+        "target_smoothing_clip": hyperparams["target_noise_clip"],
+        "actor_beta": hyperparams["actor_beta"],
+        "critic_beta": hyperparams["critic_beta"],
         "update_actor_interval": hyperparams["policy_delay"],
     }
 
@@ -228,6 +253,7 @@ def bear_config(hyperparams: dict[str, Any]) -> tuple[str, dict[str, Any]]:
 D3RLPY_CONFIGS: dict[str, Callable[[dict[str, Any]], tuple[str, dict[str, Any]]]] = {
     "bc": bc_config,
     "td3_bc": td3_bc_config,
+    "rebrac": rebrac_config,
     "cql": cql_config,
     "iql": iql_config,
     "bear": bear_config,
@@ -365,13 +391,16 @@ def train_ours(job: Job, hyperparams: dict[str, Any], buffer: OfflineReplayBuffe
 
 
 def train_d3rlpy(
-    job: Job, hyperparams: dict[str, Any], buffer: OfflineReplayBuffer, python: Path, tmp: Path
+    job: Job, hyperparams: dict[str, Any], buffer: OfflineReplayBuffer, python: Path, tmp: Path, warmup_steps: int = 0
 ) -> tuple[Any, float]:
-    """:return: d3rlpy's trained greedy policy and its gradient steps per second (trained by the runner in its venv)"""
+    """
+    :param warmup_steps: Gradient steps trained before the timed ``job.steps``
+    :return: d3rlpy's trained greedy policy and its gradient steps per second (trained by the runner in its venv)
+    """
     np.savez(tmp / "dataset.npz", **d3rlpy_arrays(buffer))  # type: ignore[arg-type]
     config, kwargs = D3RLPY_CONFIGS[job.algo](hyperparams)
     spec = {"dataset": str(tmp / "dataset.npz"), "config": config, "kwargs": kwargs, "steps": job.steps, "seed": job.seed,
-            "threads": THREADS, "output": str(tmp)}  # fmt: skip
+            "threads": THREADS, "output": str(tmp), "warmup_steps": warmup_steps}  # fmt: skip
     (tmp / "spec.json").write_text(json.dumps(spec))
     environment = {**os.environ, "OMP_NUM_THREADS": str(THREADS), "PYTHONWARNINGS": "ignore"}
     completed = subprocess.run(
@@ -416,6 +445,52 @@ def saved_result(job: Job, output: Path) -> dict[str, Any] | None:
         return None
     result = json.loads(path.read_text())
     return result if result.get("settings") == job.settings() else None
+
+
+def speed_rows(algo: str, dataset: str, steps: int, warmup_steps: int, python: Path) -> list[dict[str, Any]]:
+    """
+    Steps per second of both sides in one process, after a warm-up (ours: also the compilation), one thread.
+
+    :param algo: A name of :data:`D3RLPY_CONFIGS`
+    :param dataset: Minari id
+    :param steps: Timed gradient steps
+    :param warmup_steps: Gradient steps before the timing
+    :param python: The d3rlpy venv's interpreter
+    :return: One row per variant (ours eager, ours compiled where the algorithm has the path, d3rlpy)
+    """
+    th.set_num_threads(THREADS)
+    job = Job("ours", algo, dataset, 0, steps, 0)
+    hyperparams = job.hyperparams()
+    buffer = load_buffer(hyperparams)
+    rows = []
+    for compiled in (False, True) if ALGOS[algo].compilable else (False,):
+        kwargs = {**model_kwargs(hyperparams), "compile_update": compiled}
+        model = ALGOS[algo](dataset=buffer, seed=0, device="cpu", verbose=0, **kwargs)
+        model.learn(warmup_steps)
+        start = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=False)
+        variant = "ours, compiled" if compiled else "ours, eager"
+        rows.append(
+            {"algo": algo, "dataset": dataset, "variant": variant, "steps_per_s": steps / (time.perf_counter() - start)}
+        )
+    with tempfile.TemporaryDirectory() as tmp:
+        _, steps_per_s = train_d3rlpy(job, hyperparams, buffer, python, Path(tmp), warmup_steps)
+    rows.append({"algo": algo, "dataset": dataset, "variant": "d3rlpy", "steps_per_s": steps_per_s})
+    return rows
+
+
+def write_speed_table(rows: Sequence[dict[str, Any]], output: Path, budget: str) -> str:
+    """:return: The speed table as markdown, also written to ``peers_speed.md`` and ``peers_speed.json``"""
+    lines = ["| dataset | algo | variant | steps/s | vs d3rlpy |", "|---|---|---|---|---|"]
+    for (dataset, algo), group in pd.DataFrame(rows).groupby(["dataset", "algo"], sort=False):
+        theirs = float(group.loc[group["variant"] == "d3rlpy", "steps_per_s"].iloc[0])
+        for row in group.itertuples():
+            lines.append(f"| {dataset} | {algo} | {row.variant} | {row.steps_per_s:.1f} | {row.steps_per_s / theirs:.2f} |")
+    text = "\n".join(lines) + f"\n\n{budget}.\n"
+    output.mkdir(parents=True, exist_ok=True)
+    write_text(output / "peers_speed.json", json.dumps({"budget": budget, "rows": list(rows)}, indent=2))
+    write_text(output / "peers_speed.md", text)
+    return text
 
 
 # The venv
@@ -516,6 +591,11 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--jobs", type=int, default=2, choices=[1, 2], help="Runs at a time (processes)")
     parser.add_argument("--venv", type=Path, default=VENV, help=f"The d3rlpy virtual environment (default {VENV})")
     parser.add_argument("-o", "--output", type=Path, default=RESULTS, help=f"Results folder (default {RESULTS})")
+    parser.add_argument(
+        "--speed-only", action="store_true",
+        help="Only time both sides, in this process (--steps timed steps after --warmup-steps), into peers_speed.md",
+    )  # fmt: skip
+    parser.add_argument("--warmup-steps", type=int, default=100, help="Untimed steps before a --speed-only timing")
     return parser
 
 
@@ -529,6 +609,12 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     if not algos:
         sys.exit("No algorithm to compare")
     python = venv_python(args.venv)
+    if args.speed_only:
+        rows = [row for dataset in args.datasets for algo in algos
+                for row in speed_rows(algo, dataset, args.steps, args.warmup_steps, python)]  # fmt: skip
+        budget = f"{args.steps:,} timed gradient steps after {args.warmup_steps:,}, {THREADS} torch thread, one process"
+        print(write_speed_table(rows, args.output, budget))
+        return pd.DataFrame(rows)
     grid = [Job(side, algo, dataset, seed, args.steps, args.eval_episodes)
             for dataset in args.datasets for algo in algos for seed in args.seeds for side in SIDES]  # fmt: skip
     results = [result for job in grid if (result := saved_result(job, args.output)) is not None]

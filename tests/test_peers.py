@@ -176,3 +176,24 @@ def test_sac_based_configs_map_the_entropy_and_the_conservative_coefficients() -
         peers.cql_config({**cql, "bc_steps": 10})
     with pytest.raises(ValueError, match="target_entropy"):
         peers.cql_config({**cql, "target_entropy": -1.0})
+
+
+def test_rebrac_config_follows_the_zoo_entry_with_a_layer_norm_critic() -> None:
+    hyperparams = resolve_hyperparams("rebrac", "mini-d4rl/hopper/medium-replay-v0", overrides={"n_timesteps": 100})
+    name, kwargs = peers.rebrac_config(hyperparams)
+    assert name == "ReBRACConfig"
+    assert (kwargs["actor_beta"], kwargs["critic_beta"]) == (0.05, 0.5)
+    assert kwargs["batch_size"] == 1024 and kwargs["actor_learning_rate"] == kwargs["critic_learning_rate"] == 1e-3
+    assert kwargs["actor_encoder_factory"] == [256, 256, 256]
+    assert kwargs["critic_encoder_factory"] == {"hidden_units": [256, 256, 256], "use_layer_norm": True}
+    assert kwargs["update_actor_interval"] == 2 and kwargs["target_smoothing_clip"] == 0.5
+    with pytest.raises(ValueError, match="normalize_q"):
+        peers.rebrac_config({**hyperparams, "normalize_q": False})
+
+
+def test_speed_table_compares_every_variant_with_d3rlpy(tmp_path: Path) -> None:
+    rows = [{"algo": "rebrac", "dataset": "d", "variant": variant, "steps_per_s": speed}
+            for variant, speed in (("ours, eager", 12.0), ("ours, compiled", 15.0), ("d3rlpy", 10.0))]  # fmt: skip
+    text = peers.write_speed_table(rows, tmp_path, "budget")
+    assert "| d | rebrac | ours, compiled | 15.0 | 1.50 |" in text.splitlines()
+    assert (tmp_path / "peers_speed.md").read_text() == text and (tmp_path / "peers_speed.json").is_file()
