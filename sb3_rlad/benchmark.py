@@ -23,6 +23,8 @@ import importlib.util
 import itertools
 import os
 import re
+import shlex
+import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -31,7 +33,7 @@ from typing import Any
 
 import pandas as pd
 
-from sb3_rlad import train
+from sb3_rlad import __version__, train
 from sb3_rlad.common.files import write_text
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.aggregate import (
@@ -240,7 +242,18 @@ def execute(args: argparse.Namespace, jobs: Sequence[Job], display: Display) -> 
     return run_local(jobs, args.max_workers, log_dir, display, finished_run)
 
 
-def write_results(runs: pd.DataFrame, folder: Path, log_folder: Path) -> pd.DataFrame:
+def made_by(command: Sequence[str]) -> str:
+    """
+    :param command: The command line that made a table
+    :return: A line naming the command, the package version and, in a git checkout, the commit
+    """
+    line = f"Made by `{shlex.join(command)}` with sb3-rlad {__version__}"
+    checkout = Path(__file__).resolve().parent.parent
+    completed = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return line + (f" at commit {completed.stdout.strip()}." if completed.returncode == 0 else ".")
+
+
+def write_results(runs: pd.DataFrame, folder: Path, log_folder: Path, command: Sequence[str] = ()) -> pd.DataFrame:
     """
     Write ``runs.csv`` (each run's folder relative to the grid's log folder, so that the results move with it),
     ``summary.csv``, ``summary.md``, ``diagnostics.md``, ``learning_curves.png`` and ``diagnostics.png`` (the mean Q
@@ -249,6 +262,7 @@ def write_results(runs: pd.DataFrame, folder: Path, log_folder: Path) -> pd.Data
     :param runs: Output of :func:`run_table`
     :param folder: Output folder
     :param log_folder: The grid's log folder
+    :param command: The command line that made the tables: the markdown tables end with it (:func:`made_by`)
     :return: The summary table
     """
     folder.mkdir(parents=True, exist_ok=True)
@@ -256,8 +270,9 @@ def write_results(runs: pd.DataFrame, folder: Path, log_folder: Path) -> pd.Data
     relative = [os.path.relpath(run_folder, log_folder) for run_folder in runs["folder"]]
     write_text(folder / "runs.csv", runs.assign(folder=relative).to_csv(index=False))
     write_text(folder / "summary.csv", summary.to_csv(index=False))
-    write_text(folder / "summary.md", markdown_table(summary))
-    write_text(folder / "diagnostics.md", diagnostics_table(runs))
+    footer = f"\n{made_by(command)}\n" if command else ""
+    write_text(folder / "summary.md", markdown_table(summary) + footer)
+    write_text(folder / "diagnostics.md", diagnostics_table(runs) + footer)
     plot_learning_curves(runs, folder / "learning_curves.png")
     plot_diagnostics(runs, folder / "diagnostics.png")
     return summary
@@ -309,7 +324,8 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     if not done:
         parser.exit(1, "No finished run to aggregate\n")
     output = Path(args.output_folder or Path(args.log_folder) / "benchmark")
-    summary = write_results(run_table(done), output, Path(args.log_folder))
+    command = ["python", "-m", "sb3_rlad.benchmark", *(sys.argv[1:] if argv is None else argv)]
+    summary = write_results(run_table(done), output, Path(args.log_folder), command)
     say(f"\nNormalized scores (mean ± std over seeds), written to {output}:\n\n{markdown_table(summary)}")
     if failed:
         sys.exit(1)

@@ -1,6 +1,7 @@
 """python -m sb3_rlad.benchmark: grid, skipping finished runs, retries, and the aggregated table, on both backends."""
 
 import argparse
+import shlex
 import subprocess
 import sys
 import threading
@@ -143,6 +144,10 @@ def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: 
     assert sorted(pd.read_csv(output / "runs.csv")["seed"]) == [0, 0, 1, 1]
     mean, std = expected[("sac", "average", "best")]
     assert f"{mean:.1f} ± {std:.1f}" in (output / "summary.md").read_text()
+    # The markdown tables end with the command that made them
+    made_by = f"Made by `python -m sb3_rlad.benchmark {shlex.join(bench_args(confs, logs))}` with sb3-rlad"
+    for table in ("summary.md", "diagnostics.md"):
+        assert (output / table).read_text().splitlines()[-1].startswith(made_by)
     assert (output / "learning_curves.png").read_bytes().startswith(b"\x89PNG")
     assert (output / "diagnostics.png").read_bytes().startswith(b"\x89PNG")
     # The diagnostics are each run's last logged mean Q and entropy coefficient
@@ -162,13 +167,13 @@ def test_local_benchmark_table_equals_a_hand_computation(confs: Path, tmp_path: 
 
     # A wider grid aggregated without running: the table of the finished runs, the missing seed left out; its files
     # in a folder of their own, the grid's table left as it was
-    grid_table = (output / "summary.md").read_text()
+    grid_table = (output / "summary.md").read_text().splitlines()[:-1]
     own = logs.parent / "three_seeds"
     partial = benchmark.main([*bench_args(confs, logs), "--seeds", "0-2", "--aggregate-only", "-o", str(own)])
     assert "6 runs: 4 finished, 2 left out (--aggregate-only)" in capsys.readouterr().out
     pd.testing.assert_frame_equal(partial, summary)
     assert len(list_runs(logs / "sac", SLUG)) == 2
-    assert (own / "summary.md").read_text() == grid_table and (own / "diagnostics.png").is_file()
+    assert (own / "summary.md").read_text().splitlines()[:-1] == grid_table and (own / "diagnostics.png").is_file()
     pd.testing.assert_frame_equal(pd.read_csv(own / "runs.csv"), pd.read_csv(output / "runs.csv"))
 
     # Into a reader that goes after the first line (``| head -1``): the run still to do is done, the tables written
