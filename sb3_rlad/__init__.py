@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from sb3_rlad.common.offline_buffer import DatasetStatistics, DatasetTransforms, OfflineReplayBuffer
     from sb3_rlad.common.reference_scores import ReferenceScores
     from sb3_rlad.cql import CQL
+    from sb3_rlad.export import export_policy
     from sb3_rlad.iql import IQL
     from sb3_rlad.rebrac import ReBRAC
     from sb3_rlad.rlad_bear import RLADBEAR
@@ -35,6 +36,7 @@ _EXPORTS = {
     "OfflineReplayBuffer": "sb3_rlad.common.offline_buffer",
     "ReferenceScores": "sb3_rlad.common.reference_scores",
     "CQL": "sb3_rlad.cql",
+    "export_policy": "sb3_rlad.export",
     "IQL": "sb3_rlad.iql",
     "RLADBEAR": "sb3_rlad.rlad_bear",
     "RLADCQL": "sb3_rlad.rlad_cql",
@@ -73,6 +75,7 @@ __all__ = [
     "RLADCrossQ",
     "ReBRAC",
     "ReferenceScores",
+    "export_policy",
 ]
 
 
