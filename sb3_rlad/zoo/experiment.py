@@ -18,6 +18,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 
 from sb3_rlad.common.callbacks import OfflineEvalCallback
 from sb3_rlad.common.env_util import UnsafeEnvSpecError
+from sb3_rlad.common.files import FileContentError
 from sb3_rlad.common.names import normalized_dataset_id
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
@@ -46,7 +47,7 @@ from sb3_rlad.zoo.runs import (
 
 STEP_KEY = "time/total_timesteps"
 # A file refused because loading it would run its code or it is corrupt: the command line names it in one line
-UNTRUSTED_FILE_ERRORS = (UnsafeEnvSpecError, UnsafeModelFileError, DetectorFileError)
+UNTRUSTED_FILE_ERRORS = (UnsafeEnvSpecError, UnsafeModelFileError, DetectorFileError, FileContentError)
 # The arguments that shape evaluations.npz: a run continuing one keeps the values it was written with
 EVALUATION_ARGS = ("eval_freq", "eval_episodes")
 # What loading a truncated or corrupt model zip or detector file raises
