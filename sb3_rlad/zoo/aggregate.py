@@ -195,16 +195,54 @@ def plot_diagnostics(runs: pd.DataFrame, path: Path) -> None:
         figure.savefig(partial, format="png", dpi=100)
 
 
-def _plot_dataset(axis: Axes, runs: pd.DataFrame, dataset: str) -> None:
+def plot_curves(runs: pd.DataFrame, path: Path) -> None:
+    """
+    One column per dataset: the normalized score, the mean Q and the entropy coefficient (a row for each
+    diagnostic some run logs) against gradient steps, per algorithm the mean over seeds with a +- std band.
+
+    :param runs: Output of :func:`run_table`
+    :param path: The figure to write, in the format of its suffix (``.png``, ``.svg``, ``.pdf``)
+    """
+    datasets = list(dict.fromkeys(runs["dataset"]))
+    colours = {algo: f"C{index}" for index, algo in enumerate(dict.fromkeys(runs["algo"]))}
+    progress = {folder: training_curves(read_progress(Path(folder))) for folder in runs["folder"]}
+    logged = [column for column in DIAGNOSTICS if any(curves[column].notna().any() for curves in progress.values())]
+    figure = Figure(figsize=(5 * len(datasets), 3.2 * (1 + len(logged))))
+    axes = figure.subplots(1 + len(logged), len(datasets), squeeze=False)
+    for column, dataset in enumerate(datasets):
+        of_dataset = runs[runs["dataset"] == dataset]
+        _plot_dataset(axes[0, column], of_dataset, dataset, colours)
+        for axis, name in zip(axes[1:, column], logged, strict=True):
+            for algo, group in of_dataset.groupby("algo", sort=False):
+                curves = [progress[folder][["step", name]].dropna() for folder in group["folder"]]
+                steps_values = [(curve["step"].to_numpy(), curve[name].to_numpy()) for curve in curves]
+                _plot_band(axis, steps_values, str(algo), colours[algo])
+            axis.set_ylabel(name.removeprefix("train/"))
+            axis.set_xlabel("gradient steps")
+            if name == "train/ent_coef":
+                axis.set_yscale("log")
+    figure.tight_layout()
+    with atomic_path(path) as partial:
+        figure.savefig(partial, format=path.suffix.removeprefix("."), dpi=100)
+
+
+def _plot_band(axis: Axes, curves: Sequence[tuple[np.ndarray, np.ndarray]], label: str, colour: str | None = None) -> None:
+    """One line: the mean of the curves ``(steps, values)`` (cut to the shortest) with a +- std band."""
+    curves = [(steps, values) for steps, values in curves if len(values)]
+    if not curves:
+        return
+    length = min(len(values) for _, values in curves)
+    values = np.stack([values[:length] for _, values in curves])
+    mean, std = values.mean(axis=0), values.std(axis=0)
+    axis.plot(curves[0][0][:length], mean, color=colour, label=f"{label} ({len(curves)} seeds)")
+    axis.fill_between(curves[0][0][:length], mean - std, mean + std, color=colour, alpha=0.2)
+
+
+def _plot_dataset(axis: Axes, runs: pd.DataFrame, dataset: str, colours: dict[str, str] | None = None) -> None:
     """The learning curves of one dataset: mean normalized score across seeds with a +- std band, per algorithm."""
     for algo, group in runs.groupby("algo", sort=False):
         curves = [learning_curve(Path(folder)) for folder in group["folder"]]
-        length = min(len(scores) for _, scores in curves)
-        steps = curves[0][0][:length]
-        scores = np.stack([scores[:length] for _, scores in curves])
-        mean, std = scores.mean(axis=0), scores.std(axis=0)
-        axis.plot(steps, mean, label=f"{algo} ({len(curves)} seeds)")
-        axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        _plot_band(axis, curves, str(algo), None if colours is None else colours[str(algo)])
     axis.set_title(dataset, fontsize=10)
     axis.set_xlabel("gradient steps")
     axis.set_ylabel("normalized score")
