@@ -8,10 +8,11 @@ actions) with standardized observations, so that the graph holds the standardiza
 The graphs are written by :func:`sb3_rlad.export_policy` to a temporary folder and each path is timed on one raw
 observation at a time (batch 1), after 100 warm-up calls: the median and the 99th percentile in microseconds.
 BEAR's graph takes the standard normal draws of its sampled actions as an input: they are drawn (numpy, torch)
-inside the timed call. Prints the table as reST.
+inside the timed call. Prints the table as reST, with the command, versions and commit that made it.
 """
 
 import argparse
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -24,6 +25,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_rlad import BEAR, OfflineReplayBuffer, export_policy
+from sb3_rlad.benchmark import made_by
 from sb3_rlad.zoo.algos import ALGOS
 
 OBS_DIM, ACTION_DIM = 17, 6
@@ -108,6 +110,8 @@ def main() -> None:
                 times = latencies(act, observations, args.repeats)
                 rows.append((name, label, f"{np.median(times):.0f}", f"{np.percentile(times, 99):.0f}"))
     print_table([("algorithm", "path", "median (us)", "p99 (us)"), *rows])
+    print(made_by(["python", "benchmarks/export_latency.py", *sys.argv[1:]]))
+    print(f"onnxruntime {ort.__version__}, PyTorch {th.__version__}, {args.threads} thread(s)")
 
 
 def print_table(rows: list[tuple[str, ...]]) -> None:
