@@ -36,6 +36,9 @@ HOPPER_RECOMMENDED = [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef
 RECOMMENDED = [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05", NORMALIZED]
 # The penalty on CQL, which keeps its own observation standardization (its zoo default)
 CQL_PENALTY = [*DENSITY, "actor_penalty:0.1", "target_penalty:0"]
+# ReBRAC's recipe around the RLAD terms: LayerNorm critics, 3x256 networks, batch 1024, learning rate 1e-3
+REBRAC_RECIPE = ["policy:LayerNormMlpPolicy", "policy_kwargs:dict(net_arch=[256, 256, 256])", "batch_size:1024",
+                 "learning_rate:0.001"]  # fmt: skip
 SETTINGS: dict[str, tuple[str, list[str]]] = {
     "sac_actor0.1_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.1", "target_penalty:0", "ent_coef:0.05"]),
     "sac_actor0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:0.3", "target_penalty:0", "ent_coef:0.05"]),
@@ -104,6 +107,10 @@ SETTINGS: dict[str, tuple[str, list[str]]] = {
     "sac_actor1_ent_auto": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0", "ent_coef:auto"]),
     "sac_actor1_target0.3_ent0.05": ("rlad_sac", [*DENSITY, "actor_penalty:1", "target_penalty:0.3", "ent_coef:0.05"]),
     # CQL's own entropy tuning kept
+    # The recommended setting (the plain constructor's) on ReBRAC's recipe, and with the score inside the target too
+    "sac_rebrac_recipe": ("rlad_sac", REBRAC_RECIPE),
+    "td3_rebrac_recipe": ("rlad_td3", REBRAC_RECIPE),
+    "td3_rebrac_recipe_target0.1": ("rlad_td3", [*REBRAC_RECIPE, "target_penalty:0.1"]),
     "cql_actor0.1": ("rlad_cql", [*CQL_PENALTY, "compile_update:True"]),
     # CQL's learned coefficient rose at its optimizer's largest rate with the penalty on: fixed as on SAC
     "cql_actor0.1_ent0.05": ("rlad_cql", [*CQL_PENALTY, "ent_coef:0.05", "compile_update:True"]),

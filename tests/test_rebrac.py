@@ -10,7 +10,7 @@ from torch import nn
 
 from sb3_rlad import OfflineReplayBuffer, OfflineTD3, ReBRAC
 from sb3_rlad.common.offline_buffer import SamplesWithNextActions
-from sb3_rlad.rebrac.policies import LayerNormCritic
+from sb3_rlad.common.policies import LayerNormCritic
 
 from helpers import Bandit, bandit_dataset, small_net
 

@@ -1,60 +1,13 @@
 """ReBRAC's policy: SB3's TD3 policy, whose critics normalize each hidden layer (LayerNorm after the activation)."""
 
-from typing import Any
-
-from stable_baselines3.common.policies import ContinuousCritic
-from stable_baselines3.common.preprocessing import get_action_dim
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.td3.policies import TD3Policy
-from torch import nn
+from sb3_rlad.common.policies import LayerNormTD3Policy
 
 
-class LayerNormCritic(ContinuousCritic):
+class ReBRACPolicy(LayerNormTD3Policy):
     """
-    SB3's ``ContinuousCritic`` whose Q-networks apply ``Linear -> activation -> LayerNorm`` in each hidden layer
-    (the order of CORL's and d3rlpy's ReBRAC critics).
-
-    :param kwargs: ``ContinuousCritic``'s arguments
-    """
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        input_dim = kwargs["features_dim"] + get_action_dim(self.action_space)
-        self.q_networks = []
-        for index in range(self.n_critics):
-            q_net = _layer_norm_mlp(input_dim, kwargs["net_arch"], kwargs.get("activation_fn", nn.ReLU))
-            self.add_module(f"qf{index}", q_net)
-            self.q_networks.append(q_net)
-
-
-def _layer_norm_mlp(input_dim: int, net_arch: list[int], activation_fn: type[nn.Module]) -> nn.Sequential:
-    """:return: An MLP to one output with ``Linear, activation, LayerNorm`` per hidden layer"""
-    layers: list[nn.Module] = []
-    for width in net_arch:
-        layers += [nn.Linear(input_dim, width), activation_fn(), nn.LayerNorm(width)]
-        input_dim = width
-    return nn.Sequential(*layers, nn.Linear(input_dim, 1))
-
-
-class ReBRACPolicy(TD3Policy):
-    """
-    SB3's ``TD3Policy`` with ReBRAC's critic.
+    SB3's ``TD3Policy`` with ReBRAC's critic (:class:`~sb3_rlad.common.policies.LayerNormCritic`).
 
     :param critic_layer_norm: LayerNorm in the critics' hidden layers (False: SB3's ``ContinuousCritic``)
     :param args: ``TD3Policy``'s positional arguments
     :param kwargs: ``TD3Policy``'s keyword arguments
     """
-
-    def __init__(self, *args: Any, critic_layer_norm: bool = True, **kwargs: Any) -> None:
-        # Read by make_critic(), which TD3Policy's constructor calls
-        self.critic_layer_norm = critic_layer_norm
-        super().__init__(*args, **kwargs)
-
-    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
-        if not self.critic_layer_norm:
-            return super().make_critic(features_extractor)
-        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return LayerNormCritic(**critic_kwargs).to(self.device)
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "critic_layer_norm": self.critic_layer_norm}

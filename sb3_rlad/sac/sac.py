@@ -4,6 +4,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.sac.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
+from sb3_rlad.common.policies import LayerNormSACPolicy
 from sb3_rlad.common.soft_actor_critic import SoftActorCritic
 
 SelfOfflineSAC = TypeVar("SelfOfflineSAC", bound="OfflineSAC")
@@ -16,7 +17,7 @@ class OfflineSAC(SoftActorCritic, SAC):
     are equal within float rounding). The update is :class:`~sb3_rlad.common.soft_actor_critic.SoftActorCritic`'s
     (its hooks are SAC's own), compiled with ``compile_update``.
 
-    :param policy: The policy model to use (MlpPolicy, CnnPolicy, ...)
+    :param policy: The policy model to use (MlpPolicy, CnnPolicy, ..., LayerNormMlpPolicy: LayerNorm in the critics)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param dataset: An ``OfflineReplayBuffer`` or Minari dataset id(s)
     :param kwargs: SAC's arguments (learning_rate, batch_size, tau, gamma, ent_coef, target_update_interval,
@@ -29,6 +30,7 @@ class OfflineSAC(SoftActorCritic, SAC):
         "MlpPolicy": MlpPolicy,
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
+        "LayerNormMlpPolicy": LayerNormSACPolicy,
     }
 
     def learn(

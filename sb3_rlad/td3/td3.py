@@ -9,6 +9,7 @@ from stable_baselines3.td3.policies import CnnPolicy, MlpPolicy, MultiInputPolic
 from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.policies import LayerNormTD3Policy
 from sb3_rlad.common.target_update import TargetUpdater
 
 SelfOfflineTD3 = TypeVar("SelfOfflineTD3", bound="OfflineTD3")
@@ -24,7 +25,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
     ``compile_update`` runs that same function compiled (two graphs: with and without the delayed actor update; the
     target policy noise is drawn outside them, from the same random stream as the eager step).
 
-    :param policy: The policy model to use (MlpPolicy, CnnPolicy, ...)
+    :param policy: The policy model to use (MlpPolicy, CnnPolicy, ..., LayerNormMlpPolicy: LayerNorm in the critics)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
     :param dataset: An ``OfflineReplayBuffer`` or Minari dataset id(s)
     :param kwargs: TD3's arguments (learning_rate, batch_size, tau, gamma, policy_delay, target_policy_noise,
@@ -36,6 +37,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         "MlpPolicy": MlpPolicy,
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
+        "LayerNormMlpPolicy": LayerNormTD3Policy,
     }
 
     compilable = True
