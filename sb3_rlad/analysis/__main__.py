@@ -11,35 +11,32 @@ Command line of the Q-value analysis (paper sections 5.1, 5.2 and A.3)::
     python -m sb3_rlad.analysis tsne --dataset mini-d4rl/hopper/medium-v0 -o out/ [--ood out/ood.npz] [--n-per-set 1000]
     python -m sb3_rlad.analysis pendulum-q --qstar pendulum-sac.zip --trust-files \\
         --models RLAD-SAC=rlad_sac:run/model.zip -o out/
+    python -m sb3_rlad.analysis fqe -f logs/ --algo rlad_sac td3_bc --env mini-d4rl/hopper/medium-v0 -o fqe.csv \\
+        [--checkpoints] [--exp-id N] [--dataset ID ...] [--n-steps 10000] [--gamma 0.99]
 
 A model is ``[LABEL=]ALGO:PATH``: ALGO is a name of the train CLI (``rlad_sac``, ``sac``, ...) or a dotted
 class path (``sb3_rlad.cql.CQL``). ``qdiff`` and ``tsne`` extract ``D_ood`` (and write ``ood.npz``) unless
 ``--ood`` names a file that ``ood`` wrote. The ``Q*`` proxy is an SB3 SAC zip, which SB3's ``load()`` unpickles:
-``--trust-files`` loads it, only for files you made or trust.
+``--trust-files`` loads it, only for files you made or trust. ``fqe`` fits a fitted Q evaluation
+(:class:`~sb3_rlad.ope.FQE`) per saved policy of finished runs and ranks them against their evaluated scores.
 """
 
 import argparse
+import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from sb3_rlad.analysis.figures import pendulum_q_table, plot_pendulum_q, plot_tsne, plot_weight_q_difference, tsne_table
-from sb3_rlad.analysis.ood import MCDropoutAutoencoder, OODExtractor, OODResult, extract_ood
-from sb3_rlad.analysis.qvalues import (
-    QFunction,
-    dataset_pairs,
-    load_model,
-    load_qstar,
-    q_difference_table,
-    summary_markdown,
-    summary_table,
-    train_qstar,
-)
-from sb3_rlad.analysis.ranking import action_ranking_table
 from sb3_rlad.common.files import write_text
-from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.names import ALGORITHM_CLASSES
 from sb3_rlad.common.overrides import set_num_threads
-from sb3_rlad.detectors import DetectorFileError
+
+# The analysis modules are imported by the subcommands: --help and a bad flag answer without loading torch
+if TYPE_CHECKING:
+    from sb3_rlad.analysis.ood import OODResult
+    from sb3_rlad.analysis.qvalues import QFunction
+    from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 
 OOD_FILE = "ood.npz"
 QSTAR_LABEL = "online SAC (Q*)"
@@ -52,11 +49,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     :param argv: Arguments without the program name (default: ``sys.argv[1:]``)
     :return: Exit status: 0 on success, 2 on bad input
     """
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = _parser().parse_args(argv)
+    args.argv = argv
     try:
         set_num_threads(getattr(args, "num_threads", -1))
         COMMANDS[args.command](args)
-    except (ValueError, FileNotFoundError, DetectorFileError) as error:
+    except (ValueError, FileNotFoundError) as error:  # the files' content errors are ValueErrors
         print(f"error: {error}", file=sys.stderr)
         return 2
     return 0
@@ -79,11 +78,12 @@ def _parser() -> argparse.ArgumentParser:
     ood.add_argument("--mc-samples", type=int, default=50, help="MC dropout passes per pair (default 50)")
     ood.add_argument("--dropout", type=float, default=0.1, help="dropout probability of the autoencoder (default 0.1)")
     ood.add_argument("--epochs", type=int, help="autoencoder epochs (default: about 5000 gradient steps)")
-    common = argparse.ArgumentParser(add_help=False)
+    runtime = argparse.ArgumentParser(add_help=False)
+    runtime.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    runtime.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    runtime.add_argument("--num-threads", type=int, default=-1, help="torch threads (-1: torch's default)")
+    common = argparse.ArgumentParser(add_help=False, parents=[runtime])
     common.add_argument("-o", "--output", required=True, help="output folder")
-    common.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    common.add_argument("--device", default="cpu", help="torch device (default cpu)")
-    common.add_argument("--num-threads", type=int, default=-1, help="torch threads (-1: torch's default)")
     dataset = argparse.ArgumentParser(add_help=False)
     dataset.add_argument("--dataset", required=True, help="Minari dataset id (D)")
     with_ood = argparse.ArgumentParser(add_help=False)
@@ -122,7 +122,35 @@ def _parser() -> argparse.ArgumentParser:
     pendulum.add_argument("--points", type=int, default=101, help="grid points per axis (default 101)")
     pendulum.add_argument("--action", type=float, default=0.0, help="torque of the angle x velocity grid (default 0)")
     pendulum.add_argument("--velocity", type=float, default=0.0, help="velocity of the angle x torque grid (default 0)")
+    _add_fqe_parser(commands, runtime)
     return parser
+
+
+def _add_fqe_parser(commands: "argparse._SubParsersAction[argparse.ArgumentParser]", runtime: argparse.ArgumentParser) -> None:
+    fqe = commands.add_parser(
+        "fqe",
+        parents=[runtime],
+        help="fitted Q evaluation of the saved policies of finished runs, ranked against their evaluated scores",
+    )
+    fqe.add_argument("-f", "--folder", default="logs", help="log folder of the runs (default logs)")
+    fqe.add_argument(
+        "--algo",
+        nargs="+",
+        required=True,
+        choices=list(ALGORITHM_CLASSES),
+        metavar="ALGO",
+        help="--algo names of the runs (rlad_sac, td3_bc, ...)",
+    )
+    fqe.add_argument("--env", required=True, help="dataset id the runs were trained on")
+    fqe.add_argument("--exp-id", type=int, default=0, help="run id of each algorithm (default 0: all finished runs)")
+    fqe.add_argument("--checkpoints", action="store_true", help="the runs' checkpoints instead of their final models")
+    fqe.add_argument("--dataset", nargs="+", help="Minari dataset(s) FQE fits on (default: --env)")
+    fqe.add_argument("--n-steps", type=int, default=10_000, help="FQE gradient steps per policy (default 10000)")
+    fqe.add_argument("--gamma", type=float, default=0.99, help="discount of the estimated return (default 0.99)")
+    fqe.add_argument("-o", "--output", required=True, help="the table's CSV file; its markdown goes beside it (.md)")
+    fqe.add_argument(
+        "--trust-files", action="store_true", help="unpickle model zips that need it (older ones); only for files you trust"
+    )
 
 
 def _model_specs(specs: Sequence[str]) -> dict[str, tuple[str, str]]:
@@ -140,18 +168,24 @@ def _model_specs(specs: Sequence[str]) -> dict[str, tuple[str, str]]:
     return parsed
 
 
-def _q_functions(args: argparse.Namespace) -> dict[str, QFunction]:
+def _q_functions(args: argparse.Namespace) -> "dict[str, QFunction]":
+    from sb3_rlad.analysis.qvalues import QFunction, load_model
+
     return {
         label: QFunction(load_model(algo, path, args.device, args.trust_files), args.reduce)
         for label, (algo, path) in _model_specs(args.models).items()
     }
 
 
-def _raw_dataset(args: argparse.Namespace) -> OfflineReplayBuffer:
+def _raw_dataset(args: argparse.Namespace) -> "OfflineReplayBuffer":
+    from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+
     return OfflineReplayBuffer.from_minari(args.dataset, device="cpu")
 
 
-def _ood_set(args: argparse.Namespace, buffer: OfflineReplayBuffer) -> OODResult:
+def _ood_set(args: argparse.Namespace, buffer: "OfflineReplayBuffer") -> "OODResult":
+    from sb3_rlad.analysis.ood import MCDropoutAutoencoder, OODExtractor, OODResult, extract_ood
+
     if getattr(args, "ood", None):
         return OODResult.load(args.ood)
     extractor = OODExtractor(
@@ -178,6 +212,16 @@ def _ood(args: argparse.Namespace) -> None:
 
 
 def _qdiff(args: argparse.Namespace) -> None:
+    from sb3_rlad.analysis.figures import plot_weight_q_difference
+    from sb3_rlad.analysis.qvalues import (
+        QFunction,
+        dataset_pairs,
+        load_qstar,
+        q_difference_table,
+        summary_markdown,
+        summary_table,
+    )
+
     if not args.models:
         raise ValueError("qdiff needs --models")
     buffer = _raw_dataset(args)
@@ -194,6 +238,9 @@ def _qdiff(args: argparse.Namespace) -> None:
 
 
 def _qrank(args: argparse.Namespace) -> None:
+    from sb3_rlad.analysis.qvalues import QFunction, dataset_pairs, load_qstar, summary_markdown
+    from sb3_rlad.analysis.ranking import action_ranking_table
+
     if not args.models:
         raise ValueError("qrank needs --models")
     buffer = _raw_dataset(args)
@@ -211,6 +258,9 @@ def _qrank(args: argparse.Namespace) -> None:
 
 
 def _tsne(args: argparse.Namespace) -> None:
+    from sb3_rlad.analysis.figures import plot_tsne, tsne_table
+    from sb3_rlad.analysis.qvalues import dataset_pairs
+
     buffer = _raw_dataset(args)
     sets = [dataset_pairs(buffer, args.n_per_set, args.seed), _ood_set(args, buffer).ood]
     table = tsne_table(sets, buffer.action_space, args.n_per_set, args.perplexity, args.seed)
@@ -219,6 +269,9 @@ def _tsne(args: argparse.Namespace) -> None:
 
 
 def _pendulum_q(args: argparse.Namespace) -> None:
+    from sb3_rlad.analysis.figures import pendulum_q_table, plot_pendulum_q
+    from sb3_rlad.analysis.qvalues import QFunction, load_qstar
+
     q_functions = (
         {}
         if args.qstar is None
@@ -235,11 +288,46 @@ def _pendulum_q(args: argparse.Namespace) -> None:
 
 
 def _qstar(args: argparse.Namespace) -> None:
+    from sb3_rlad.analysis.qvalues import train_qstar
+
     path = train_qstar(args.env, args.steps, args.work_dir, args.seed, args.eval_freq, args.learning_starts)
     print(f"Q* proxy: {path}")
 
 
-COMMANDS = {"qstar": _qstar, "ood": _ood, "qdiff": _qdiff, "qrank": _qrank, "tsne": _tsne, "pendulum-q": _pendulum_q}
+def _fqe(args: argparse.Namespace) -> None:
+    output = Path(args.output)
+    if output.suffix != ".csv":
+        raise ValueError(f"-o/--output must be a .csv file (its markdown goes beside it), got {args.output!r}")
+    if args.n_steps < 1:
+        raise ValueError(f"--n-steps must be a whole number of gradient steps >= 1, got {args.n_steps}")
+    from sb3_rlad.analysis.fqe_ranking import fqe_table, ranking_markdown, ranking_summary, run_folders, run_policies
+    from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+
+    policies = run_policies(run_folders(Path(args.folder), args.algo, args.env, args.exp_id), args.env, args.checkpoints)
+    dataset = OfflineReplayBuffer.from_minari(args.dataset or args.env, device=args.device)
+    table = fqe_table(
+        policies, dataset, args.n_steps, device=args.device, trusted=args.trust_files, seed=args.seed, gamma=args.gamma
+    )
+    summary = ranking_markdown(table, ranking_summary(table))
+    settings = (
+        f"FQE: {args.n_steps:,} gradient steps per policy on {dataset.dataset_name}, gamma {args.gamma:g}, seed "
+        f"{args.seed}. Made by: `python -m sb3_rlad.analysis {shlex.join(args.argv)}`"
+    )
+    write_text(output, table.to_csv(index=False))
+    write_text(output.with_suffix(".md"), f"{summary}\n{settings}\n")
+    print(summary, end="")
+    print(f"wrote {output} and {output.with_suffix('.md')}")
+
+
+COMMANDS = {
+    "qstar": _qstar,
+    "ood": _ood,
+    "qdiff": _qdiff,
+    "qrank": _qrank,
+    "tsne": _tsne,
+    "pendulum-q": _pendulum_q,
+    "fqe": _fqe,
+}
 
 if __name__ == "__main__":
     sys.exit(main())
