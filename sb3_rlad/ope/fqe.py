@@ -94,7 +94,8 @@ class FQE:
         self.critic = _make_critic(observation_space, action_space, list(net_arch), n_critics).to(self.device)
         self.critic_target = copy.deepcopy(self.critic)
         self.critic_target.set_training_mode(False)
-        self.optimizer = th.optim.Adam(self.critic.parameters(), lr=learning_rate)
+        # PyTorch's fused kernels of the same update, faster, where it has them
+        self.optimizer = th.optim.Adam(self.critic.parameters(), lr=learning_rate, fused=self.device.type in ("cpu", "cuda"))
         self._next_actions = self.policy_actions(self.dataset.next_observations)
 
     def policy_observations(self, observations: th.Tensor) -> th.Tensor:
