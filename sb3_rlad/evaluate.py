@@ -18,10 +18,10 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_rlad.common.names import normalized_dataset_id
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.overrides import ConfigError, set_num_threads
+from sb3_rlad.common.overrides import ConfigError, error_message, set_num_threads
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.config import dataset_ids, load_yaml
+from sb3_rlad.zoo.config import dataset_ids, dataset_kwargs, load_yaml
 from sb3_rlad.zoo.experiment import UNTRUSTED_FILE_ERRORS, load_algorithm
 from sb3_rlad.zoo.runs import CONFIG_FILE, checkpoints, latest_run_id, list_runs, run_slug
 
@@ -76,7 +76,28 @@ def run_config(folder: Path) -> dict[str, Any]:
     path = folder / CONFIG_FILE
     if not path.is_file():
         raise FileNotFoundError(f"The run folder {folder} has no {CONFIG_FILE}, which names its dataset and transforms")
-    return load_yaml(path)
+    config = load_yaml(path)
+    if not isinstance(config, dict):
+        raise ConfigError(f"{path} holds no mapping of hyperparameters")
+    return config
+
+
+def run_dataset(folder: Path, device: str, trusted: bool) -> OfflineReplayBuffer:
+    """
+    :param folder: A run folder
+    :param device: PyTorch device of the buffer
+    :param trusted: Build the env from the dataset's stored spec as is
+    :return: Its dataset with its transforms, as its ``config.yml`` names them
+    :raise ConfigError: Naming the ``config.yml``, when its dataset fields are malformed or name a dataset that
+        cannot be loaded
+    """
+    config = run_config(folder)
+    try:
+        return OfflineReplayBuffer.from_minari(dataset_ids(config), device, trust_env_spec=trusted, **dataset_kwargs(config))
+    except UNTRUSTED_FILE_ERRORS:
+        raise
+    except (FileNotFoundError, ValueError) as error:  # ConfigError included
+        raise ConfigError(f"{folder / CONFIG_FILE}: {error}") from error
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -110,8 +131,8 @@ def main(argv: Sequence[str] | None = None) -> tuple[float, float]:
     try:
         set_num_threads(args.num_threads)
         return evaluate_run(args)
-    except (ConfigError, FileNotFoundError, *UNTRUSTED_FILE_ERRORS) as error:
-        parser.exit(2, f"{parser.prog}: error: {error}\n")
+    except (ConfigError, OSError, *UNTRUSTED_FILE_ERRORS) as error:  # OSError: a file name too long, ...
+        parser.exit(2, f"{parser.prog}: error: {error_message(error)}\n")
 
 
 def evaluate_run(args: argparse.Namespace) -> tuple[float, float]:
@@ -127,10 +148,7 @@ def evaluate_run(args: argparse.Namespace) -> tuple[float, float]:
         raise ConfigError(str(error)) from error
     folder = run_folder(Path(args.folder), args.algo, args.env, args.exp_id)
     path = model_path(folder, args.env, args.load_best, args.load_checkpoint)
-    config = run_config(folder)
-    buffer = OfflineReplayBuffer.from_minari(
-        dataset_ids(config), args.device, trust_env_spec=args.trust_files, **config["dataset_kwargs"]
-    )
+    buffer = run_dataset(folder, args.device, args.trust_files)
     env = Monitor(buffer.make_env())
     env.reset(seed=args.seed)
     model = load_algorithm(args.algo, path, env=env, device=args.device, verbose=0, trusted=args.trust_files)

@@ -4,7 +4,9 @@ Train an offline agent, RL Zoo style: ``python -m sb3_rlad.train --algo rlad_sac
 ``--env`` names the dataset (its Minari id, and the entry of ``zoo_configs/<algo>.yml``); the run goes to
 ``<log-folder>/<algo>/<dataset-slug>_<run-id>/``. An interrupted run with the same hyperparameters and
 seed resumes from its last checkpoint that loads (``--save-freq``) when the same command is run again; a run
-continued (resumed, or ``-i``) keeps the ``--eval-freq`` and ``--eval-episodes`` of the evaluations it continues.
+continued (resumed, or ``-i``) keeps the ``--eval-freq`` and ``--eval-episodes`` of the evaluations it continues;
+``-i`` continues the agent with the hyperparameters its zip holds (checked as ``-params`` values are) on the
+dataset of ``--env``.
 ``--finetune-steps N`` continues the trained agent online for N environment steps in the same run folder
 (``finetune()`` with the entry's ``finetune_kwargs``); the evaluations go on, ``evaluations.npz`` marking the
 online ones (``online_timesteps``).
@@ -16,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from sb3_rlad.common.names import ALGORITHM_CLASSES, PENDULUM_DATASET_ID
-from sb3_rlad.common.overrides import ConfigError, StoreDict, set_num_threads
+from sb3_rlad.common.overrides import ConfigError, StoreDict, error_message, number, set_num_threads
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -32,7 +34,9 @@ def make_parser() -> argparse.ArgumentParser:
         help="Write TensorBoard events: into the run folder, or into DIR/<dataset-slug>/<run> when DIR is given",
     )  # fmt: skip
     parser.add_argument("-i", "--trained-agent", default="", help="Path to a trained agent (.zip) to continue training")
-    parser.add_argument("-n", "--n-timesteps", type=int, default=-1, help="Overwrite the number of gradient steps")
+    parser.add_argument(
+        "-n", "--n-timesteps", type=number, default=-1, help="Overwrite the number of gradient steps (1e6 reads as 1000000)"
+    )
     parser.add_argument("--num-threads", type=int, default=-1, help="Number of threads for PyTorch (-1 to use default)")
     parser.add_argument("--log-interval", type=int, default=-1, help="Override log interval in gradient steps (-1: default)")
     parser.add_argument(
@@ -84,8 +88,8 @@ def main(argv: Sequence[str] | None = None) -> Path:
         set_num_threads(args.num_threads)
         args.seed = resolve_seed(args.seed)
         return train(args, list(argv) if argv is not None else sys.argv[1:])
-    except (ConfigError, FileNotFoundError, *UNTRUSTED_FILE_ERRORS) as error:
-        parser.exit(2, f"{parser.prog}: error: {error}\n")
+    except (ConfigError, OSError, *UNTRUSTED_FILE_ERRORS) as error:  # OSError: a file name too long, a full disk, ...
+        parser.exit(2, f"{parser.prog}: error: {error_message(error)}\n")
 
 
 if __name__ == "__main__":

@@ -339,7 +339,7 @@ def test_a_run_that_cannot_start_leaves_no_folder(conf: Path, tmp_path: Path, ca
     assert message.startswith("python -m sb3_rlad.train: error: ") and str(missing) in message
     message = refusal(train.main, train_args(conf, tmp_path, "-params", "batch_size:0"), capsys)
     assert message == "python -m sb3_rlad.train: error: rlad_sac: batch_size must be a whole number >= 1, got 0\n"
-    assert not list((tmp_path / "rlad_sac").iterdir())
+    assert not (tmp_path / "rlad_sac").exists()  # not even the algorithm's folder
 
 
 def test_tensorboard_events_are_named_as_the_finished_run(conf: Path, tmp_path: Path) -> None:

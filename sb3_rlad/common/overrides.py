@@ -117,3 +117,30 @@ def set_num_threads(count: int) -> None:
         import torch  # here: the command lines answer --help before torch is loaded
 
         torch.set_num_threads(count)
+
+
+def number(text: str) -> int | float:
+    """
+    ``type=`` of a command line's count that SB3 users write as ``1e6``: an int, else a float (a value that is not a
+    whole number, or too large, is left for the tool to refuse by name).
+
+    :param text: The argument
+    :return: Its value
+    :raise ValueError: For text that is not a number
+    """
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def error_message(error: Exception) -> str:
+    """
+    :param error: An error a command-line tool reports
+    :return: Its message; for an error of the operating system, its reason after the file(s) it names
+        (``logs/...: No space left on device``)
+    """
+    if isinstance(error, OSError) and error.strerror and error.filename is not None:
+        files = " -> ".join(str(name) for name in (error.filename, error.filename2) if name is not None)
+        return f"{files}: {error.strerror}"
+    return str(error)

@@ -1,7 +1,9 @@
 """Checks of user-given numbers, shared by the constructors that refuse bad input."""
 
+import itertools
 import math
 import numbers
+from collections.abc import Sequence
 from typing import TypeGuard
 
 
@@ -31,3 +33,11 @@ def check_sizes(**sizes: object) -> None:
                 raise ValueError(f"{name} must hold whole numbers >= 1 (layer widths), got {value!r}")
         elif not is_whole_number(value, 1):
             raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+
+
+def mlp_parameters(sizes: Sequence[int]) -> int:
+    """
+    :param sizes: The widths of a fully connected network's layers, its inputs first and its outputs last
+    :return: How many weights and biases it holds
+    """
+    return sum((fan_in + 1) * fan_out for fan_in, fan_out in itertools.pairwise(sizes))

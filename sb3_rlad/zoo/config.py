@@ -19,13 +19,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from stable_baselines3.common.utils import LinearSchedule
 from torch import nn
 
 from sb3_rlad.common.files import write_text
 from sb3_rlad.common.offline import ONLINE_ONLY_KWARGS
+from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.overrides import ConfigError, parse_value
+from sb3_rlad.common.validation import is_finite_number, is_whole_number, mlp_parameters
 from sb3_rlad.zoo.algos import ALGOS
 
 # The source tree's zoo_configs/, or where a wheel installs it (setup.cfg's data_files)
@@ -53,6 +56,10 @@ INTERACTION_KEYS = (
 )
 # rl-zoo's schedule string of a learning rate: its initial value, decayed linearly to 0 over the run
 LINEAR_SCHEDULE_PREFIX = "lin_"
+# The most gradient steps a run may ask for (-n or n_timesteps): more is a typo, not a run that ends
+MAX_GRADIENT_STEPS = 10**9
+# The most weights and biases one network of policy_kwargs' net_arch may hold, counted before it is allocated
+MAX_NETWORK_PARAMETERS = 10**8
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "SiLU", "GELU", "Mish", "Sigmoid", "Softplus")
 _TORCH_PREFIXES = ("nn.", "th.nn.", "torch.nn.")
 
@@ -91,10 +98,15 @@ def _check_keys(algo: str, entry: dict[str, Any], defaults: dict[str, Any]) -> N
         if key not in known:
             close = difflib.get_close_matches(key, known, n=1)
             hint = f" Did you mean {close[0]!r}?" if close else ""
+            if key in DATASET_KWARGS:  # a transform, given as a hyperparameter
+                hint = f" It transforms the dataset: set it in dataset_kwargs (dict({key}=...))."
             raise ConfigError(f"Unknown hyperparameter {key!r} for {algo} ({ALGOS[algo].__name__}).{hint}")
     unknown_transforms = set(entry.get("dataset_kwargs") or {}) - set(DATASET_KWARGS)
     if unknown_transforms:
         raise ConfigError(f"Unknown dataset_kwargs {sorted(unknown_transforms)} for {algo}; allowed: {list(DATASET_KWARGS)}")
+    reward_scale = (entry.get("dataset_kwargs") or {}).get("reward_scale")
+    if is_finite_number(reward_scale) and reward_scale == 0:
+        raise ConfigError(f"dataset_kwargs reward_scale of {algo} must not be 0, which makes every reward the same, got 0")
 
 
 def linear_schedule(value: str) -> LinearSchedule | None:
@@ -112,11 +124,18 @@ def linear_schedule(value: str) -> LinearSchedule | None:
     return LinearSchedule(initial, 0.0, 1.0) if 0 < initial < float("inf") else None
 
 
-def _check_learning_rates(algo: str, entry: dict[str, Any]) -> None:
-    """Refuse a learning rate given as a string other than ``learning_rate``'s ``"lin_<positive number>"``."""
+def check_learning_rates(algo: str, entry: dict[str, Any]) -> None:
+    """
+    :param algo: A name of :data:`ALGOS`
+    :param entry: Hyperparameters
+    :raise ConfigError: For a learning rate that is not a number > 0 (0 leaves the networks as they are), or a
+        string other than ``learning_rate``'s ``"lin_<positive number>"``
+    """
     for key, value in entry.items():
-        if not (key.endswith("learning_rate") and isinstance(value, str)):
+        if not key.endswith("learning_rate") or (is_finite_number(value) and value > 0):
             continue
+        if not isinstance(value, str):
+            raise ConfigError(f"Hyperparameter {key!r} of {algo} must be a number > 0, got {value!r}")
         if key != "learning_rate":
             raise ConfigError(
                 f"Hyperparameter {key!r} of {algo} must be a number, got {value!r} "
@@ -183,7 +202,7 @@ def resolve_hyperparams(
     defaults = hyperparameter_defaults(ALGOS[algo])
     _check_keys(algo, entry, defaults)
     entry = _parse_mappings(algo, entry)
-    _check_learning_rates(algo, entry)
+    check_learning_rates(algo, entry)
     missing = [name for name, default in defaults.items() if default is inspect.Parameter.empty and name not in entry]
     if missing:
         raise ConfigError(f"Hyperparameters {missing} of {algo} are required")
@@ -194,11 +213,25 @@ def resolve_hyperparams(
         raise ConfigError(
             f"'n_timesteps' of {algo} on {env_key} must be a positive number of gradient steps, got {entry['n_timesteps']}"
         )
+    check_gradient_steps(f"'n_timesteps' of {algo} on {env_key}", entry["n_timesteps"])
     entry.setdefault("dataset", env_key)
     entry.setdefault("dataset_kwargs", {})
     _resolve_finetuning(algo, entry)
     resolved = {**defaults, **entry}
     return dict(sorted(resolved.items()))
+
+
+def check_gradient_steps(name: str, steps: float) -> None:
+    """
+    :param name: What gave the number, for the error message
+    :param steps: A number of gradient steps
+    :raise ConfigError: When it exceeds :data:`MAX_GRADIENT_STEPS`
+    """
+    if steps > MAX_GRADIENT_STEPS:
+        asked = f"{steps:,}" if isinstance(steps, int) else f"{steps:g}"
+        raise ConfigError(
+            f"{name} asks for {asked} gradient steps, more than the limit of {MAX_GRADIENT_STEPS:,} (MAX_GRADIENT_STEPS)"
+        )
 
 
 def _resolve_finetuning(algo: str, entry: dict[str, Any]) -> None:
@@ -262,8 +295,45 @@ def dataset_ids(hyperparams: dict[str, Any]) -> list[str]:
     :param hyperparams: Resolved hyperparameters
     :return: The Minari id(s) of the run's dataset (several are concatenated, as D4RL's medium-expert)
     """
-    dataset = hyperparams["dataset"]
-    return [dataset] if isinstance(dataset, str) else list(dataset)
+    dataset = hyperparams.get("dataset")
+    ids = [dataset] if isinstance(dataset, str) else dataset
+    if not (isinstance(ids, list) and ids and all(isinstance(dataset_id, str) for dataset_id in ids)):
+        raise ConfigError(f"'dataset' must be a Minari dataset id or a list of them, got {dataset!r}")
+    return list(ids)
+
+
+def dataset_kwargs(hyperparams: dict[str, Any]) -> dict[str, Any]:
+    """
+    :param hyperparams: Resolved hyperparameters
+    :return: The transforms of the run's dataset (``OfflineReplayBuffer.from_minari``'s keyword arguments)
+    :raise ConfigError: When they are not a mapping of :data:`DATASET_KWARGS`
+    """
+    transforms = hyperparams.get("dataset_kwargs")
+    if not (isinstance(transforms, dict) and set(transforms) <= set(DATASET_KWARGS)):
+        raise ConfigError(f"'dataset_kwargs' must be a mapping of some of {list(DATASET_KWARGS)}, got {transforms!r}")
+    return transforms
+
+
+def check_network_size(algo: str, hyperparams: dict[str, Any], buffer: OfflineReplayBuffer) -> None:
+    """
+    Refuse a network that would exhaust the memory, before it is allocated.
+
+    :param algo: A name of :data:`ALGOS`
+    :param hyperparams: The run's hyperparameters
+    :param buffer: Its dataset, whose observation and action sizes the networks take
+    :raise ConfigError: For a network of ``policy_kwargs``' ``net_arch`` holding more than
+        :data:`MAX_NETWORK_PARAMETERS` parameters
+    """
+    net_arch = (hyperparams.get("policy_kwargs") or {}).get("net_arch")
+    inputs = int(np.prod(buffer.obs_shape)) + buffer.action_dim
+    for widths in net_arch.values() if isinstance(net_arch, dict) else [net_arch]:
+        if isinstance(widths, list | tuple) and all(is_whole_number(width, 1) for width in widths):
+            parameters = mlp_parameters([inputs, *widths, 2 * buffer.action_dim])
+            if parameters > MAX_NETWORK_PARAMETERS:
+                raise ConfigError(
+                    f"policy_kwargs net_arch {net_arch!r} of {algo} makes networks of {parameters:,} parameters, more than "
+                    f"the limit of {MAX_NETWORK_PARAMETERS:,} (MAX_NETWORK_PARAMETERS)"
+                )
 
 
 def save_yaml(path: Path, data: dict[str, Any] | Sequence[Any]) -> None:

@@ -3,7 +3,6 @@
 import argparse
 import csv
 import pickle
-import shutil
 import sys
 import zipfile
 from collections.abc import Sequence
@@ -23,11 +22,22 @@ from sb3_rlad.common.names import normalized_dataset_id
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.safe_load import ModelClassError, UnsafeModelFileError
+from sb3_rlad.common.validation import is_finite_number, is_whole_number
 from sb3_rlad.datasets import ensure_pendulum_dataset
 from sb3_rlad.detectors import DetectorFileError
 from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo.algos import ALGOS
-from sb3_rlad.zoo.config import ConfigError, dataset_ids, load_yaml, model_kwargs, resolve_hyperparams, save_yaml
+from sb3_rlad.zoo.config import (
+    ConfigError,
+    check_gradient_steps,
+    check_network_size,
+    dataset_ids,
+    dataset_kwargs,
+    load_yaml,
+    model_kwargs,
+    resolve_hyperparams,
+    save_yaml,
+)
 from sb3_rlad.zoo.runs import (
     ARGS_FILE,
     COMMAND_FILE,
@@ -38,12 +48,15 @@ from sb3_rlad.zoo.runs import (
     final_folder,
     find_run,
     finish_run,
+    missing_folders,
     online_transitions_path,
     remove_run_files,
+    remove_unstarted_run,
     run_lock,
     run_slug,
     save_model,
 )
+from sb3_rlad.zoo.trained_agent import TrainedAgent
 
 STEP_KEY = "time/total_timesteps"
 # A file refused because loading it would run its code or it is corrupt: the command line names it in one line
@@ -63,12 +76,14 @@ class Start:
     :param model_path: Zip to continue from (None: a new model)
     :param history: Folder whose ``evaluations.npz`` and ``progress.csv`` the run continues (None: none)
     :param fresh: Whether this process created the folder (an interrupted run's folder is not fresh)
+    :param agent: The trained agent (``-i``) the run continues, whose zip is ``model_path``
     """
 
     folder: Path
     model_path: Path | None = None
     history: Path | None = None
     fresh: bool = True
+    agent: TrainedAgent | None = None
 
     @property
     def starts_over(self) -> bool:
@@ -98,18 +113,9 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
             f"{continued}: -params can only set finetune_kwargs (the arguments of its fine-tuning), "
             f"not {', '.join(agent_keys)}"
         )
-    if args.n_timesteps == 0 or args.n_timesteps < -1:
-        raise ConfigError(
-            f"-n/--n-timesteps must be a positive number of gradient steps (or -1: the config's), got {args.n_timesteps}"
-        )
+    _check_counts(args)
     if args.n_timesteps > 0:
         overrides["n_timesteps"] = args.n_timesteps
-    if args.finetune_steps < 0:
-        raise ConfigError(f"--finetune-steps must be a number of environment steps >= 0, got {args.finetune_steps}")
-    if args.log_interval == 0 or args.log_interval < -1:
-        raise ConfigError(f"--log-interval must be a whole number >= 1, or -1 for the default, got {args.log_interval}")
-    if args.eval_episodes < 1:
-        raise ConfigError(f"--eval-episodes must be a positive number of episodes, got {args.eval_episodes}")
     if args.finetune_steps > 0:
         overrides["finetune_steps"] = args.finetune_steps
     if args.dataset:
@@ -125,14 +131,33 @@ def run_hyperparams(args: argparse.Namespace) -> dict[str, Any]:
     return dict(sorted({**hyperparams, "seed": args.seed}.items()))
 
 
-def _start(args: argparse.Namespace, hyperparams: dict[str, Any], algo_folder: Path, slug: str) -> Start:
+def _check_counts(args: argparse.Namespace) -> None:
+    """
+    Refuse the step and episode counts of the command line that cannot make a run; ``-n`` given as ``1e6`` becomes
+    an int.
+    """
+    steps = args.n_timesteps
+    if steps != -1 and not (is_finite_number(steps) and float(steps).is_integer() and steps >= 1):
+        raise ConfigError(f"-n/--n-timesteps must be a positive number of gradient steps (or -1: the config's), got {steps}")
+    check_gradient_steps("-n/--n-timesteps", steps)
+    args.n_timesteps = int(steps)
+    if args.finetune_steps < 0:
+        raise ConfigError(f"--finetune-steps must be a number of environment steps >= 0, got {args.finetune_steps}")
+    if args.log_interval == 0 or args.log_interval < -1:
+        raise ConfigError(f"--log-interval must be a whole number >= 1, or -1 for the default, got {args.log_interval}")
+    if args.eval_episodes < 1:
+        raise ConfigError(f"--eval-episodes must be a positive number of episodes, got {args.eval_episodes}")
+
+
+def _start(
+    args: argparse.Namespace, hyperparams: dict[str, Any], algo_folder: Path, slug: str, agent: TrainedAgent | None
+) -> Start:
     """
     Find the run to resume (an unlocked partial folder with the same hyperparameters: its checkpoint is chosen
-    once its lock is held), else create one.
+    once its lock is held), else create one; a trained agent always starts a new one.
     """
-    if args.trained_agent:
-        agent = Path(args.trained_agent)
-        return Start(create_partial_run(algo_folder, slug), agent, agent.parent)
+    if agent is not None:
+        return Start(create_partial_run(algo_folder, slug), agent.path, agent.path.parent, agent=agent)
     interrupted = find_run(algo_folder, slug, hyperparams, partial=True)
     if interrupted is None:
         return Start(create_partial_run(algo_folder, slug))
@@ -149,6 +174,8 @@ def _starting_model(
     :return: The start, with the checkpoint chosen, and the model
     :raise ConfigError: When an interrupted run has checkpoints and none of them loads
     """
+    if start.agent is not None:
+        return start, _continued_model(args, hyperparams, buffer, start.agent, start)
     if start.fresh:
         return start, _make_model(args, hyperparams, buffer, start)
     saved = checkpoints(start.folder)
@@ -164,6 +191,31 @@ def _starting_model(
     raise ConfigError(
         f"None of the checkpoints of {start.folder} can be loaded (see the warnings): move them away to start over"
     )
+
+
+def _continued_model(
+    args: argparse.Namespace, hyperparams: dict[str, Any], buffer: OfflineReplayBuffer, agent: TrainedAgent, start: Start
+) -> OfflineAlgorithm:
+    """
+    :return: The trained agent, loaded on the run's dataset (``--env``'s, as RL Zoo continues an agent on the
+        ``--env`` given); one trained on another dataset is named in a warning
+    :raise ConfigError: When the zip does not load on that dataset, naming both
+    """
+    try:
+        model = _make_model(args, hyperparams, buffer, start)
+    except (ConfigError, *UNTRUSTED_FILE_ERRORS):
+        raise
+    except (*LOAD_ERRORS, TypeError) as error:
+        trained_on = "" if agent.dataset_name is None else f", trained on {agent.dataset_name},"
+        raise ConfigError(
+            f"-i/--trained-agent {agent.path}{trained_on} cannot be continued on {buffer.dataset_name}: {error}"
+        ) from error
+    if agent.dataset_name not in (None, buffer.dataset_name):
+        _warn(
+            f"-i/--trained-agent {agent.path} was trained on {agent.dataset_name}: this run continues it on "
+            f"{buffer.dataset_name}, the dataset of --env {args.env}"
+        )
+    return model
 
 
 def _continued_arguments(args: argparse.Namespace, history: Path | None) -> argparse.Namespace:
@@ -227,7 +279,7 @@ def _make_model(
             return algo_class(
                 dataset=buffer, seed=hyperparams["seed"], verbose=args.verbose, device=args.device, **model_kwargs(hyperparams)
             )
-        except ValueError as error:  # the constructor's checks of a hyperparameter's value
+        except (TypeError, ValueError) as error:  # the constructor's checks of a value, an unknown keyword argument
             raise ConfigError(f"{args.algo}: {error}") from error
     model = load_algorithm(
         args.algo, start.model_path, dataset=buffer, device=args.device, verbose=args.verbose, trusted=args.trust_files
@@ -290,27 +342,42 @@ class AtomicCheckpointCallback(CheckpointCallback):
         return True
 
 
-def _trained_agent_config(args: argparse.Namespace, hyperparams: dict[str, Any], done: int) -> dict[str, Any]:
+def _trained_agent_config(
+    args: argparse.Namespace, hyperparams: dict[str, Any], agent: TrainedAgent, done: int
+) -> dict[str, Any]:
     """
-    The config of a continued agent: its own run's config if it has one, with the total number of gradient
-    steps (none more when it is only fine-tuned: ``--finetune-steps`` without ``-n``) and the fine-tuning.
+    The config of a continued agent: its own hyperparameters (those its zip holds, over its run's config), on the
+    run's dataset, with the total number of gradient steps (none more when it is only fine-tuned:
+    ``--finetune-steps`` without ``-n``) and the fine-tuning.
     """
-    config = _agent_run_config(args) or dict(hyperparams)
     more = 0 if args.finetune_steps > 0 and args.n_timesteps < 0 else hyperparams["n_timesteps"]
     finetuning: dict[str, Any] = {key: hyperparams[key] for key in ("finetune_steps", "finetune_kwargs") if key in hyperparams}
-    return {**config, "n_timesteps": done + more, "seed": hyperparams["seed"], **finetuning}
+    return {
+        **agent.hyperparams(hyperparams),
+        "dataset": hyperparams["dataset"],
+        "n_timesteps": done + more,
+        "seed": hyperparams["seed"],
+        **finetuning,
+    }
 
 
-def _agent_run_config(args: argparse.Namespace) -> dict[str, Any] | None:
-    """:return: The config of the continued agent's own run (``config.yml`` beside it), or None if it has none"""
-    path = Path(args.trained_agent).parent / CONFIG_FILE
-    return load_yaml(path) if path.is_file() else None
+def _trained_agent(args: argparse.Namespace, hyperparams: dict[str, Any]) -> TrainedAgent:
+    """:return: The ``-i`` agent, its zip's values checked; ``hyperparams`` take its run's dataset transforms"""
+    agent = TrainedAgent.read(args.algo, Path(args.trained_agent))
+    agent.check(args.algo, hyperparams)
+    hyperparams["dataset_kwargs"] = dataset_kwargs(agent.hyperparams(hyperparams))
+    return agent
 
 
-def _trained_agent_dataset(args: argparse.Namespace) -> dict[str, Any]:
-    """:return: The dataset and its transforms from a continued agent's own run config (none: the zoo entry's)"""
-    config = _agent_run_config(args) or {}
-    return {key: config[key] for key in ("dataset", "dataset_kwargs") if key in config}
+def _check_sizes(algo: str, hyperparams: dict[str, Any], buffer: OfflineReplayBuffer) -> None:
+    """Refuse a network beyond the limit before it is allocated; a batch larger than the dataset is named in a warning."""
+    check_network_size(algo, hyperparams, buffer)
+    batch_size, rows = hyperparams.get("batch_size"), buffer.size()
+    if is_whole_number(batch_size, 1) and batch_size > rows:
+        _warn(
+            f"batch_size {batch_size:,} is larger than the {rows:,} transitions of {buffer.dataset_name}: each batch "
+            f"draws every transition {batch_size / rows:.3g} times on average, at the cost of a batch that large"
+        )
 
 
 def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
@@ -322,40 +389,49 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
     :return: The finished run folder
     """
     hyperparams = run_hyperparams(args)
-    if args.trained_agent:
-        hyperparams.update(_trained_agent_dataset(args))
-    # Loaded first: a missing dataset must not leave a run folder behind.
+    agent = _trained_agent(args, hyperparams) if args.trained_agent else None
+    # Loaded and checked first: a missing dataset or a network too large must not leave a run folder behind.
     ensure_pendulum_dataset(dataset_ids(hyperparams))
     buffer = OfflineReplayBuffer.from_minari(
         dataset_ids(hyperparams), args.device, trust_env_spec=args.trust_files, **hyperparams["dataset_kwargs"]
     )
+    _check_sizes(args.algo, hyperparams if agent is None else agent.built_with(hyperparams), buffer)
     algo_folder, slug = Path(args.log_folder) / args.algo, run_slug(args.env)
+    created = missing_folders(algo_folder)
     while True:
-        start = _start(args, hyperparams, algo_folder, slug)
+        start = _start(args, hyperparams, algo_folder, slug, agent)
         with ExitStack() as lock:
             try:
                 lock.enter_context(run_lock(start.folder))
             except (BlockingIOError, FileNotFoundError):
                 continue  # another process took (or finished) this interrupted run first
-            return _train_in(args, argv, hyperparams, buffer, start)
+            return _train_in(args, argv, hyperparams, buffer, start, created)
 
 
 def _train_in(
-    args: argparse.Namespace, argv: Sequence[str], hyperparams: dict[str, Any], buffer: OfflineReplayBuffer, start: Start
+    args: argparse.Namespace,
+    argv: Sequence[str],
+    hyperparams: dict[str, Any],
+    buffer: OfflineReplayBuffer,
+    start: Start,
+    created: list[Path],
 ) -> Path:
-    """Train in the locked ``start.folder``; a folder this process created is removed if the run fails before learning."""
+    """
+    Train in the locked ``start.folder``; a folder this process created is removed if the run fails before learning,
+    with the parent folders made for it (``created``) that it leaves empty.
+    """
     try:
         start, model = _starting_model(args, hyperparams, buffer, start)
         args = _continued_arguments(args, start.history)
         done = model.num_timesteps
         callbacks = _callbacks(args, start.folder, buffer, hyperparams["seed"], start, done)
-        if args.trained_agent:
-            hyperparams = _trained_agent_config(args, hyperparams, done)
+        if start.agent is not None:
+            hyperparams = _trained_agent_config(args, hyperparams, start.agent, done)
         _write_run_files(args, argv, hyperparams, start)
         logger = _logger(args, start.folder, start, done)
     except BaseException:
         if start.fresh:
-            shutil.rmtree(start.folder)  # the run did not start: its id is free again
+            remove_unstarted_run(start.folder, created)  # the run did not start: its id is free again
         raise
     if args.verbose >= 1:
         action = f"Resuming from step {done:,}" if start.model_path else "Training"

@@ -11,6 +11,7 @@ import functools
 import inspect
 import os
 import re
+import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -90,17 +91,36 @@ def create_partial_run(algo_folder: Path, slug: str) -> Path:
     :param slug: The dataset slug
     :return: The new, empty partial folder
     """
-    algo_folder.mkdir(parents=True, exist_ok=True)
     run_id = latest_run_id(algo_folder, slug) + 1
     while True:
         partial = algo_folder / f"{slug}_{run_id}{PARTIAL_SUFFIX}"
         if not (algo_folder / f"{slug}_{run_id}").exists():
             try:
-                partial.mkdir()
+                partial.mkdir(parents=True)  # its parents too, also if a run that failed to start removed them
                 return partial
             except FileExistsError:
                 pass
         run_id += 1
+
+
+def missing_folders(folder: Path) -> list[Path]:
+    """:return: ``folder`` and those of its parents that do not exist, deepest first: what creating it creates"""
+    return [path for path in (folder, *folder.parents) if not path.exists()]
+
+
+def remove_unstarted_run(partial: Path, created: list[Path]) -> None:
+    """
+    Remove the folder of a run that failed before it started, and the parent folders made for it that it leaves empty.
+
+    :param partial: The run folder (the caller holds its lock, or it is unlocked)
+    :param created: Its parents that did not exist before (:func:`missing_folders`), deepest first
+    """
+    shutil.rmtree(partial)
+    for folder in created:
+        try:
+            folder.rmdir()
+        except OSError:  # not empty: another run uses it
+            return
 
 
 def final_folder(partial: Path) -> Path:
