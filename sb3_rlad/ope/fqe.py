@@ -43,7 +43,7 @@ class FQE:
     every next observation of the dataset (the policy is fixed). The rewards are the dataset's own, its reward
     transforms undone: the estimate is a discounted return of the environment, in its units.
 
-    :param model: The trained model whose policy is evaluated (its policy is only read)
+    :param model: The trained model whose policy is evaluated (its weights are left as they are)
     :param dataset: The transitions to fit on, of the model's environment; default: the model's dataset
     :param gamma: Discount factor of the estimated return, in [0, 1)
     :param learning_rate: Adam's learning rate
