@@ -184,6 +184,7 @@ def test_the_command_line_ranks_the_checkpoints_of_runs(tmp_path: Path, capsys: 
         (["--n-steps", "0"], "error: --n-steps must be a whole number of gradient steps >= 1, got 0"),
         ([], f"error: No finished run of bc on {PENDULUM_DATASET_ID} in "),
         (["-o", "fqe.md"], "error: -o/--output must be a .csv file"),
+        (["--env", "../pendulum"], "error: The dataset id '../pendulum' points outside the Minari root"),
     ],
 )
 def test_bad_command_lines_exit_2_with_one_line(

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from sb3_rlad.common.files import write_text
-from sb3_rlad.common.names import ALGORITHM_CLASSES
+from sb3_rlad.common.names import ALGORITHM_CLASSES, normalized_dataset_id
 from sb3_rlad.common.overrides import set_num_threads
 
 # The analysis modules are imported by the subcommands: --help and a bad flag answer without loading torch
@@ -303,8 +303,9 @@ def _fqe(args: argparse.Namespace) -> None:
     from sb3_rlad.analysis.fqe_ranking import fqe_table, ranking_markdown, ranking_summary, run_folders, run_policies
     from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 
-    policies = run_policies(run_folders(Path(args.folder), args.algo, args.env, args.exp_id), args.env, args.checkpoints)
-    dataset = OfflineReplayBuffer.from_minari(args.dataset or args.env, device=args.device)
+    env = normalized_dataset_id(args.env)
+    policies = run_policies(run_folders(Path(args.folder), args.algo, env, args.exp_id), env, args.checkpoints)
+    dataset = OfflineReplayBuffer.from_minari(args.dataset or env, device=args.device)
     table = fqe_table(
         policies, dataset, args.n_steps, device=args.device, trusted=args.trust_files, seed=args.seed, gamma=args.gamma
     )
