@@ -14,11 +14,13 @@ online ones (``online_timesteps``).
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from sb3_rlad.common.names import ALGORITHM_CLASSES, PENDULUM_DATASET_ID
 from sb3_rlad.common.overrides import ConfigError, StoreDict, error_message, number, set_num_threads
+
+OPTIMIZE_FLAGS = ("-optimize", "--optimize-hyperparameters", "--optimize")
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -60,6 +62,23 @@ def make_parser() -> argparse.ArgumentParser:
         "--finetune-steps", type=int, default=0,
         help="Environment steps of online fine-tuning after the offline phase (with -i and no -n: fine-tune only)",
     )  # fmt: skip
+    search = parser.add_argument_group("hyperparameter search (Optuna; rl_zoo3's flags)")
+    search.add_argument(
+        *OPTIMIZE_FLAGS, action="store_true", default=False, dest="optimize",
+        help="Search the hyperparameters of zoo_configs/search_spaces.yml, each trial an ordinary run",
+    )  # fmt: skip
+    search.add_argument("--n-trials", type=int, default=20, help="Finished trials of the study, earlier ones included")
+    search.add_argument("--n-jobs", type=int, default=1, help="Trials run in parallel (threads)")
+    search.add_argument("--sampler", default="tpe", choices=["tpe", "random"], help="Optuna sampler")
+    search.add_argument("--pruner", default="median", choices=["median", "none"], help="Optuna pruner")
+    search.add_argument("--n-startup-trials", type=int, default=5, help="Trials before the sampler and the pruner act (>= 1)")
+    search.add_argument("--fqe-steps", type=int, default=10_000, help="FQE gradient steps of --objective fqe")
+    search.add_argument("--storage", help="Optuna storage: sqlite:///PATH or a file path (default: in memory)")
+    search.add_argument("--study-name", help="Study name (default: <algo>-<env>)")
+    search.add_argument(
+        "--objective", default="return", choices=["return", "fqe"],
+        help="Trial value: the mean return of the last evaluation, or the FQE estimate of the final policy (no env)",
+    )  # fmt: skip
     parser.add_argument(
         "--trust-files", action="store_true",
         help="Unpickle model zips and build envs from a dataset's stored spec as is: this runs any code they hold, "
@@ -84,12 +103,40 @@ def main(argv: Sequence[str] | None = None) -> Path:
         parser.error(f"--trained-agent must be an existing .zip file, got {args.trained_agent!r}")
     if args.tensorboard_log is not None and SummaryWriter is None:
         parser.error("--tensorboard-log needs TensorBoard: pip install tensorboard")
+    counts = {
+        "--n-trials": args.n_trials,
+        "--n-startup-trials": args.n_startup_trials,
+        "--n-jobs": args.n_jobs,
+        "--fqe-steps": args.fqe_steps,
+    }
+    for flag, value in counts.items() if args.optimize else ():
+        if value < 1:
+            parser.exit(2, f"{parser.prog}: error: {flag} must be >= 1, got {value}\n")
     try:
         set_num_threads(args.num_threads)
         args.seed = resolve_seed(args.seed)
-        return train(args, list(argv) if argv is not None else sys.argv[1:])
+        command = list(argv) if argv is not None else sys.argv[1:]
+        return search(args, command, train) if args.optimize else train(args, command)
     except (ConfigError, OSError, *UNTRUSTED_FILE_ERRORS) as error:  # OSError: a file name too long, a full disk, ...
         parser.exit(2, f"{parser.prog}: error: {error_message(error)}\n")
+
+
+def search(args: argparse.Namespace, argv: Sequence[str], train: Callable[..., Path]) -> Path:
+    """
+    :param args: Parsed arguments with ``--optimize``
+    :param argv: The command line
+    :param train: Trains one run (``sb3_rlad.zoo.experiment.train``)
+    :return: The best trial's run folder; its hyperparameters are printed as a zoo entry
+    """
+    try:
+        from sb3_rlad.zoo.search import best_entry, optimize
+    except ImportError as error:
+        raise ConfigError('--optimize needs Optuna: pip install "sb3-rlad[search]"') from error
+    study = optimize(
+        args, [arg for arg in argv if arg not in ("-optimize", "--optimize-hyperparameters", "--optimize")], train
+    )
+    print(best_entry(study, args))
+    return Path(study.best_trial.user_attrs["run_folder"])
 
 
 if __name__ == "__main__":

@@ -307,7 +307,13 @@ def load_algorithm(algo: str, path: Path, **kwargs: Any) -> OfflineAlgorithm:
 
 
 def _callbacks(
-    args: argparse.Namespace, folder: Path, buffer: OfflineReplayBuffer, seed: int, start: Start, done: int
+    args: argparse.Namespace,
+    folder: Path,
+    buffer: OfflineReplayBuffer,
+    seed: int,
+    start: Start,
+    done: int,
+    callback_after_eval: BaseCallback | None,
 ) -> list[BaseCallback]:
     """Evaluation (continuing the history) and checkpoints, their step counters set to the gradient steps done."""
     callbacks: list[BaseCallback] = []
@@ -318,6 +324,7 @@ def _callbacks(
             eval_freq=args.eval_freq,
             log_path=str(folder),
             best_model_save_path=str(folder),
+            callback_after_eval=callback_after_eval,
             verbose=args.verbose,
         )
         evaluation.eval_env.seed(seed + done)
@@ -380,12 +387,14 @@ def _check_sizes(algo: str, hyperparams: dict[str, Any], buffer: OfflineReplayBu
         )
 
 
-def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
+def train(args: argparse.Namespace, argv: Sequence[str], callback_after_eval: BaseCallback | None = None) -> Path:
     """
     Train (or resume) one run and move its folder to its final name.
 
     :param args: Parsed arguments of ``python -m sb3_rlad.train``
     :param argv: The command line, written to ``command.txt``
+    :param callback_after_eval: Called after every evaluation (SB3's ``EvalCallback`` argument): returning False
+        stops the training
     :return: The finished run folder
     """
     hyperparams = run_hyperparams(args)
@@ -405,7 +414,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> Path:
                 lock.enter_context(run_lock(start.folder))
             except (BlockingIOError, FileNotFoundError):
                 continue  # another process took (or finished) this interrupted run first
-            return _train_in(args, argv, hyperparams, buffer, start, created)
+            return _train_in(args, argv, hyperparams, buffer, start, created, callback_after_eval)
 
 
 def _train_in(
@@ -415,6 +424,7 @@ def _train_in(
     buffer: OfflineReplayBuffer,
     start: Start,
     created: list[Path],
+    callback_after_eval: BaseCallback | None,
 ) -> Path:
     """
     Train in the locked ``start.folder``; a folder this process created is removed if the run fails before learning,
@@ -424,7 +434,7 @@ def _train_in(
         start, model = _starting_model(args, hyperparams, buffer, start)
         args = _continued_arguments(args, start.history)
         done = model.num_timesteps
-        callbacks = _callbacks(args, start.folder, buffer, hyperparams["seed"], start, done)
+        callbacks = _callbacks(args, start.folder, buffer, hyperparams["seed"], start, done, callback_after_eval)
         if start.agent is not None:
             hyperparams = _trained_agent_config(args, hyperparams, start.agent, done)
         _write_run_files(args, argv, hyperparams, start)
