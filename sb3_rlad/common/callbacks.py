@@ -9,10 +9,21 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_rlad.common.files import atomic_path
+from sb3_rlad.common.env_util import MAX_EPISODE_STEPS
+from sb3_rlad.common.files import FileContentError, atomic_path, read_npz
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.reference_scores import ReferenceScores
+
+# The most bytes an evaluations.npz may hold (10,000 evaluations of 100 episodes hold 24 MB)
+MAX_EVALUATIONS_BYTES = 2**28
+# The arrays of an evaluations.npz, one row per evaluation: one value each, then one value per episode
+EVALUATION_STEPS = ("timesteps", "online_timesteps")
+EVALUATION_EPISODES = ("results", "ep_lengths", "normalized_scores")
+
+
+class EvaluationBudgetError(RuntimeError):
+    """An evaluation episode ran past its step budget: the evaluation env never ends its episodes."""
 
 
 class OfflineEvalCallback(EvalCallback):
@@ -42,6 +53,9 @@ class OfflineEvalCallback(EvalCallback):
     :param callback_after_eval: Callback to trigger after every evaluation
     :param verbose: Verbosity level: 0 no output, 1 a line per evaluation
     :param warn: Passed to ``evaluate_policy`` (warns when the env is not wrapped in a Monitor)
+    :param max_episode_steps: Step budget of an evaluation episode: one that runs longer raises an
+        :class:`EvaluationBudgetError` (an env that never ends its episodes would make the evaluation run for
+        ever; a buffer's own env ends them at its time limit, see :meth:`~sb3_rlad.OfflineReplayBuffer.make_env`)
     """
 
     def __init__(
@@ -58,6 +72,7 @@ class OfflineEvalCallback(EvalCallback):
         callback_after_eval: BaseCallback | None = None,
         verbose: int = 1,
         warn: bool = True,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
     ):
         if isinstance(eval_env, OfflineReplayBuffer):
             reference_scores = reference_scores or eval_env.reference_scores
@@ -75,6 +90,7 @@ class OfflineEvalCallback(EvalCallback):
             warn=warn,
         )
         self.reference_scores = reference_scores
+        self.max_episode_steps = max_episode_steps
         self.evaluations_normalized: list[list[float]] = []
         self.evaluations_online: list[int] = []
         self.last_normalized_score = -np.inf
@@ -87,15 +103,15 @@ class OfflineEvalCallback(EvalCallback):
 
         :param path: The run's ``evaluations.npz``
         :param until: The gradient step the run continues from
+        :raise FileContentError: For a file that is not an ``evaluations.npz`` (:func:`read_evaluations`)
         """
-        with np.load(path) as evaluations:
-            keep = evaluations["timesteps"] <= until
-            self.evaluations_timesteps = evaluations["timesteps"][keep].tolist()
-            self.evaluations_results = evaluations["results"][keep].tolist()
-            self.evaluations_length = evaluations["ep_lengths"][keep].tolist()
-            self.evaluations_normalized = evaluations["normalized_scores"][keep].tolist()
-            online = evaluations["online_timesteps"] if "online_timesteps" in evaluations else np.zeros(len(keep), int)
-            self.evaluations_online = online[keep].tolist()
+        evaluations = read_evaluations(path)
+        keep = evaluations["timesteps"] <= until
+        self.evaluations_timesteps = evaluations["timesteps"][keep].tolist()
+        self.evaluations_results = evaluations["results"][keep].tolist()
+        self.evaluations_length = evaluations["ep_lengths"][keep].tolist()
+        self.evaluations_normalized = evaluations["normalized_scores"][keep].tolist()
+        self.evaluations_online = evaluations["online_timesteps"][keep].tolist()
         if self.evaluations_timesteps:
             mean_rewards = np.mean(self.evaluations_results, axis=1)
             mean_scores = np.mean(self.evaluations_normalized, axis=1)
@@ -137,6 +153,7 @@ class OfflineEvalCallback(EvalCallback):
             deterministic=self.deterministic,
             return_episode_rewards=True,
             warn=self.warn,
+            callback=self._check_episode_budget,
         )
         assert isinstance(returns, list) and isinstance(lengths, list)
         scores = np.atleast_1d(self.reference_scores.normalize(np.asarray(returns)))
@@ -166,6 +183,14 @@ class OfflineEvalCallback(EvalCallback):
             continue_training = continue_training and self._on_event()
         return continue_training
 
+    def _check_episode_budget(self, local_variables: dict[str, Any], _: dict[str, Any]) -> None:
+        """``evaluate_policy``'s callback after each step of each env: refuse an episode longer than the budget."""
+        if local_variables["current_lengths"][local_variables["i"]] > self.max_episode_steps:
+            raise EvaluationBudgetError(
+                f"An evaluation episode ran {self.max_episode_steps:,} steps (max_episode_steps) without ending: the "
+                "evaluation env never ends its episodes; give it a time limit (gymnasium's TimeLimit)"
+            )
+
     def _log_evaluation(self, returns: list[float], lengths: list[int]) -> None:
         if self.verbose >= 1:
             print(
@@ -190,3 +215,28 @@ class OfflineEvalCallback(EvalCallback):
         }
         with atomic_path(f"{self.log_path}.npz") as partial:
             np.savez(partial, **arrays)
+
+
+def read_evaluations(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """
+    :param path: An ``evaluations.npz`` of :class:`OfflineEvalCallback`
+    :return: Its arrays, one row per evaluation: ``timesteps`` and ``online_timesteps`` (zeros in a file written
+        before fine-tuning was recorded) of shape (n,), ``results``, ``ep_lengths`` and ``normalized_scores`` of
+        shape (n, episodes)
+    :raise FileContentError: For a file of other arrays, or beyond :data:`MAX_EVALUATIONS_BYTES`
+    """
+    arrays = read_npz(path, MAX_EVALUATIONS_BYTES)
+    missing = [key for key in ("timesteps", *EVALUATION_EPISODES) if key not in arrays]
+    if missing:
+        raise FileContentError(f"{path} lacks {', '.join(missing)}: it is not an evaluations.npz")
+    n_evaluations = arrays["timesteps"].size
+    n_episodes = arrays["results"].size // max(n_evaluations, 1)
+    arrays.setdefault("online_timesteps", np.zeros(n_evaluations, np.int64))
+    for key in (*EVALUATION_STEPS, *EVALUATION_EPISODES):
+        expected = (n_evaluations,) if key in EVALUATION_STEPS else (n_evaluations, n_episodes)
+        if arrays[key].shape != expected or arrays[key].dtype.kind not in "iuf":
+            raise FileContentError(
+                f"{path}: {key!r} holds {arrays[key].dtype} of shape {arrays[key].shape}, expected numbers of shape "
+                f"{expected} (one row per evaluation)"
+            )
+    return arrays

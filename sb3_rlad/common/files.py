@@ -105,22 +105,21 @@ def check_zip_size(archive: zipfile.ZipFile, limit: int, label: str) -> None:
 def read_zip_entry(archive: zipfile.ZipFile, name: str, limit: int, label: str) -> bytes:
     """
     Read a zip entry of at most ``limit`` bytes once decompressed: its declared size is checked before anything
-    is read, and the read stops one byte past the limit, whatever the declared size said.
+    is read, and no more than it is read (the declared size can lie: an entry that holds more fails its checksum
+    there, and decompressing stops).
 
     :param archive: An open zip
     :param name: The entry (``KeyError`` when the zip has none of that name)
     :param limit: The most bytes it may hold
     :param label: The zip's name in messages
     :return: Its bytes
-    :raise FileContentError: When it holds more than ``limit`` bytes
+    :raise FileContentError: When it declares more than ``limit`` bytes
     """
     info = archive.getinfo(name)
-    if info.file_size <= limit:
-        with archive.open(info) as stream:
-            content = stream.read(limit + 1)
-        if len(content) <= limit:
-            return content
-    raise FileContentError(f"{label}: entry {name!r} holds more than the limit of {limit:,} bytes once decompressed")
+    if info.file_size > limit:
+        raise FileContentError(f"{label}: entry {name!r} declares {info.file_size:,} bytes decompressed, more than {limit:,}")
+    with archive.open(info) as stream:
+        return stream.read(info.file_size)
 
 
 def read_npz(path: str | os.PathLike, limit: int) -> dict[str, np.ndarray]:
