@@ -26,6 +26,7 @@ from test_zoo_cli import SLUG, Crash, train_args
 
 from sb3_rlad import OfflineReplayBuffer, evaluate, train
 from sb3_rlad.common.callbacks import OfflineEvalCallback
+from sb3_rlad.common.dataset_loading import MAX_REFERENCE_SCORE
 from sb3_rlad.common.files import write_text
 from sb3_rlad.common.offline import DivergenceError
 from sb3_rlad.common.overrides import ConfigError
@@ -614,10 +615,11 @@ def test_a_minari_nan_termination_is_refused_by_episode(pendulum_files: tuple[Pa
 def test_reference_scores_that_normalize_nothing_are_refused_by_field(pendulum_files: tuple[Path, Path], low: Any) -> None:
     _, metadata_file = pendulum_files
     metadata = json.loads(metadata_file.read_text())
+    usable = isinstance(low, float) and abs(low) <= MAX_REFERENCE_SCORE
     metadata["ref_min_score"] = low
-    metadata["ref_max_score"] = low if isinstance(low, float) and np.isfinite(low) else -150.0
+    metadata["ref_max_score"] = low if usable else -150.0
     metadata_file.write_text(json.dumps(metadata))
-    message = "normalizes no score" if isinstance(low, float) and np.isfinite(low) else "ref_min_score must be a finite"
+    message = "normalizes no score" if usable else "ref_min_score must be a finite number of at most 1e\\+09"
     with pytest.raises(ValueError, match=rf"^Minari dataset '{PENDULUM_DATASET_ID}': .*{message}"):
         OfflineReplayBuffer.from_minari(PENDULUM_DATASET_ID, device="cpu")
 

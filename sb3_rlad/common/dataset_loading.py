@@ -3,7 +3,8 @@
 import json
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -17,12 +18,34 @@ from minari.storage.datasets_root_dir import get_dataset_path
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.preprocessing import is_image_space
 
+from sb3_rlad.common.files import FileContentError
 from sb3_rlad.common.reference_scores import D4RL_GYMNASIUM_ENVS, ReferenceScores, d4rl_reference_scores, env_family
+from sb3_rlad.common.validation import is_whole_number
 
 D4RL_REQUIRED_KEYS = ("observations", "actions", "rewards", "terminals", "timeouts")
 # The D4RL fields with one number per row
 D4RL_SCALAR_KEYS = ("rewards", "terminals", "timeouts")
+# The fields of a Minari episode, and the file that holds the episodes of an HDF5 dataset
+MINARI_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
+MINARI_DATA_FILE = "main_data.hdf5"
 FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+# Limits on what a dataset file may ask for, checked before anything is allocated:
+# the transitions of one dataset (the largest D4RL and Minari datasets hold 2 million)
+MAX_TRANSITIONS = 10_000_000
+# the size of a Minari dataset's metadata.json
+MAX_METADATA_BYTES = 2**24
+# the magnitude of a reference return (D4RL's largest is about 12,000)
+MAX_REFERENCE_SCORE = 1e9
+# the bytes an HDF5 file's shapes may declare for the data read, per byte it stores for them, beyond the first
+# HDF5_FREE_BYTES: reading allocates what the shapes declare, and unwritten or compressed data (gzip reaches 1000x on
+# zeros) would let a file of kilobytes declare gigabytes
+MAX_HDF5_INFLATION = 100
+HDF5_FREE_BYTES = 2**24
+
+
+class DatasetFileError(FileContentError):
+    """A dataset file that cannot be used: corrupt, beyond a limit or lacking a field; the message names it."""
 
 
 class TransitionChunk(NamedTuple):
@@ -85,11 +108,12 @@ def load_minari(dataset_id: str, download: bool) -> minari.MinariDataset:
 def _open_minari(dataset_id: str) -> minari.MinariDataset:
     """``minari.load_dataset`` with errors that name the dataset's folder and the file at fault."""
     try:
+        check_minari_metadata(dataset_id, get_dataset_path(dataset_id) / "data")
         return minari.load_dataset(dataset_id)
-    except FileNotFoundError:
+    except (FileNotFoundError, DatasetFileError):
         raise
     except json.JSONDecodeError as error:
-        raise ValueError(
+        raise DatasetFileError(
             f"Minari dataset '{dataset_id}': {get_dataset_path(dataset_id) / 'data' / 'metadata.json'} is not valid "
             f"JSON ({error}); delete the dataset's folder and download or write it again"
         ) from error
@@ -97,18 +121,66 @@ def _open_minari(dataset_id: str) -> minari.MinariDataset:
         raise _unreadable(dataset_id, get_dataset_path(dataset_id) / "data", error) from error
 
 
-def _unreadable(dataset_id: str, folder: Any, error: Exception) -> ValueError:
-    return ValueError(f"Cannot read Minari dataset '{dataset_id}' in {folder} (truncated or corrupt?): {error}")
+def _unreadable(dataset_id: str, folder: Any, error: Exception) -> DatasetFileError:
+    return DatasetFileError(f"Cannot read Minari dataset '{dataset_id}' in {folder} (truncated or corrupt?): {error}")
+
+
+def check_minari_metadata(dataset_id: str, folder: Path) -> None:
+    """
+    Refuse a Minari dataset's ``metadata.json`` that asks for more than its data holds, before Minari allocates
+    what it declares: its size, its episode count (that of the episodes in the HDF5 file) and its step count.
+
+    :param dataset_id: The dataset
+    :param folder: Its ``data`` folder (one without a ``metadata.json`` is left to Minari's own error)
+    :raise DatasetFileError: For a count or size beyond :data:`MAX_METADATA_BYTES` and :data:`MAX_TRANSITIONS`
+    """
+    path = folder / "metadata.json"
+    if not path.is_file():
+        return
+    if path.stat().st_size > MAX_METADATA_BYTES:
+        raise DatasetFileError(
+            f"Minari dataset '{dataset_id}': {path} holds more than MAX_METADATA_BYTES ({MAX_METADATA_BYTES:,})"
+        )
+    metadata = json.loads(path.read_bytes())
+    counts = metadata if isinstance(metadata, dict) else {}
+    for key in ("total_episodes", "total_steps"):
+        if not (is_whole_number(counts.get(key), 0) and counts[key] <= MAX_TRANSITIONS):
+            raise DatasetFileError(
+                f"Minari dataset '{dataset_id}': {path} gives {key} {counts.get(key)!r}, not a whole number in "
+                f"[0, {MAX_TRANSITIONS:,}] (MAX_TRANSITIONS)"
+            )
+    data_file = folder / MINARI_DATA_FILE
+    if counts.get("data_format") == "hdf5" and data_file.is_file():
+        with h5py.File(data_file, "r") as file:
+            n_episodes = len(file)
+        if counts["total_episodes"] != n_episodes:
+            raise DatasetFileError(
+                f"Minari dataset '{dataset_id}': {path} gives total_episodes {counts['total_episodes']:,} but "
+                f"{data_file} holds {n_episodes:,} episodes"
+            )
 
 
 def minari_source(dataset: minari.MinariDataset) -> DataSource:
+    """
+    :param dataset: A Minari dataset
+    :return: Its episodes, checked
+    :raise DatasetFileError: For a file whose content cannot be used, naming the episode and field at fault
+    """
+    with _file_errors():
+        return _minari_source(dataset)
+
+
+def _minari_source(dataset: minari.MinariDataset) -> DataSource:
     name = dataset.spec.dataset_id
     raw_obs_space, raw_action_space = dataset.observation_space, dataset.action_space
     obs_space, action_space = check_spaces(name, raw_obs_space, raw_action_space)
     try:
-        chunks = [_minari_chunk(episode, name, raw_obs_space, raw_action_space) for episode in dataset.iterate_episodes()]
-    except OSError as error:
+        check_minari_episodes(dataset)
+        # Read to the end first: Minari's reader holds the file open until then, also after an error of a chunk
+        episodes = list(dataset.iterate_episodes())
+    except (OSError, KeyError) as error:
         raise _unreadable(name, dataset.storage.data_path, error) from error
+    chunks = [_minari_chunk(episode, name, raw_obs_space, raw_action_space) for episode in episodes]
     for chunk in chunks:
         check_chunk(chunk, obs_space, action_space)
     metadata = dataset.storage.metadata
@@ -124,12 +196,53 @@ def minari_source(dataset: minari.MinariDataset) -> DataSource:
 
 
 def _reference_score(name: str, metadata: dict[str, Any], key: str) -> float:
-    """:return: A reference return of a dataset's metadata, refused unless it is a finite number"""
+    """:return: A reference return of a dataset's metadata, refused unless a number of at most MAX_REFERENCE_SCORE"""
     value = metadata[key]
     number = float(value) if isinstance(value, int | float) and not isinstance(value, bool) else float("nan")
-    if not np.isfinite(number):
-        raise ValueError(f"Minari dataset '{name}': {key} must be a finite number, got {value!r}")
+    if not abs(number) <= MAX_REFERENCE_SCORE:
+        raise ValueError(
+            f"Minari dataset '{name}': {key} must be a finite number of at most {MAX_REFERENCE_SCORE:g} in magnitude "
+            f"(MAX_REFERENCE_SCORE), got {value!r}"
+        )
     return number
+
+
+def check_minari_episodes(dataset: minari.MinariDataset) -> None:
+    """
+    Refuse, before anything is read, an episode of an HDF5 Minari dataset that lacks a field, and episodes whose
+    declared shapes hold more than the file stores (:func:`check_stored_sizes`) or than :data:`MAX_TRANSITIONS`.
+
+    :param dataset: A Minari dataset (one in another format than HDF5 is not checked)
+    :raise DatasetFileError: Naming the episode and field at fault
+    """
+    if dataset.storage.metadata.get("data_format") != "hdf5":
+        return
+    name, path = dataset.spec.dataset_id, dataset.storage.data_path / MINARI_DATA_FILE
+    datasets: dict[str, h5py.Dataset] = {}
+    n_transitions = 0
+    with h5py.File(path, "r") as file:
+        for episode_id in dataset.episode_indices:
+            label = f"{name} episode {episode_id}"
+            group = file.get(f"episode_{episode_id}")
+            missing = [field for field in MINARI_FIELDS if not isinstance(group, h5py.Group) or field not in group]
+            if missing:
+                raise DatasetFileError(f"{label} has no {', '.join(map(repr, missing))} in {path}")
+            n_transitions += len(group["rewards"]) if isinstance(group["rewards"], h5py.Dataset) else 0
+            datasets |= _datasets_in(group, label)
+        check_transitions(name, n_transitions)
+        check_stored_sizes(path, datasets)
+
+
+def _datasets_in(group: h5py.Group, label: str) -> dict[str, h5py.Dataset]:
+    """:return: The datasets under ``group``, by their names in messages (``label`` and their path in the group)"""
+    datasets: dict[str, h5py.Dataset] = {}
+
+    def collect(name: str, item: Any) -> None:
+        if isinstance(item, h5py.Dataset):
+            datasets[f"{label} '{name}'"] = item
+
+    group.visititems(collect)
+    return datasets
 
 
 def _minari_chunk(
@@ -138,6 +251,8 @@ def _minari_chunk(
     label = f"{name} episode {episode.id}"
     observations = flatten_items(episode.observations, obs_space, label)
     actions = flatten_items(episode.actions, action_space, label)
+    if len(actions) == 0:
+        raise ValueError(f"{label} has no steps (no actions)")
     if len(observations) != len(actions) + 1:
         raise ValueError(f"{label}: {len(observations)} observations for {len(actions)} actions (expected one more)")
     return TransitionChunk(
@@ -152,6 +267,18 @@ def _minari_chunk(
 
 
 def d4rl_source(path: Path, env_id: str | None, reference_scores: ReferenceScores | None) -> DataSource:
+    """
+    :param path: A D4RL HDF5 file
+    :param env_id: Its env; default: the one of its file name's env family
+    :param reference_scores: Its reference returns; default: D4RL's of its env family
+    :return: Its transitions, checked
+    :raise DatasetFileError: For a file whose content cannot be used, naming the field at fault
+    """
+    with _file_errors():
+        return _d4rl_source(path, env_id, reference_scores)
+
+
+def _d4rl_source(path: Path, env_id: str | None, reference_scores: ReferenceScores | None) -> DataSource:
     arrays = read_d4rl_arrays(path)
     name = str(path)
     observations, actions = arrays["observations"], arrays["actions"]
@@ -198,13 +325,67 @@ def read_d4rl_arrays(path: Path) -> dict[str, np.ndarray]:
         with h5py.File(path, "r") as file:
             missing = [key for key in D4RL_REQUIRED_KEYS if key not in file]
             if missing:
-                raise ValueError(
+                raise DatasetFileError(
                     f"{path} is not a D4RL dataset: it lacks {', '.join(missing)} (it holds {', '.join(sorted(file.keys()))})"
                 )
             keys = [*D4RL_REQUIRED_KEYS, *(["next_observations"] if "next_observations" in file else [])]
-            return {key: np.asarray(file[key][()]) for key in keys}
+            datasets = {f"'{key}'": file[key] for key in keys}
+            for label, item in datasets.items():
+                if not isinstance(item, h5py.Dataset) or item.ndim == 0:
+                    raise DatasetFileError(f"{path}: {label} is not an array but {item}")
+                check_transitions(str(path), item.shape[0])
+            check_stored_sizes(path, datasets)
+            return {key: np.asarray(item[()]) for key, item in zip(keys, datasets.values(), strict=True)}
     except OSError as error:
-        raise ValueError(f"Cannot read D4RL HDF5 file {path} (truncated or corrupt?): {error}") from error
+        raise DatasetFileError(f"Cannot read D4RL HDF5 file {path} (truncated or corrupt?): {error}") from error
+
+
+def check_transitions(name: str, n_transitions: int) -> None:
+    """
+    :param name: A dataset
+    :param n_transitions: The transitions its file declares
+    :raise DatasetFileError: When they are more than :data:`MAX_TRANSITIONS`
+    """
+    if n_transitions > MAX_TRANSITIONS:
+        raise DatasetFileError(
+            f"{name}: declares {n_transitions:,} transitions, more than MAX_TRANSITIONS ({MAX_TRANSITIONS:,}) of "
+            "sb3_rlad.common.dataset_loading"
+        )
+
+
+def check_stored_sizes(path: Path, datasets: dict[str, h5py.Dataset]) -> None:
+    """
+    Refuse HDF5 datasets that reading would allocate far more memory for than the file stores: shapes that declare
+    more than :data:`MAX_HDF5_INFLATION` times the bytes stored for them (beyond :data:`HDF5_FREE_BYTES`: unwritten
+    or extremely compressed data), and data kept outside the file (external or virtual datasets).
+
+    :param path: The HDF5 file
+    :param datasets: The datasets to be read, by their names in messages
+    :raise DatasetFileError: Naming the largest dataset
+    """
+    outside = [label for label, item in datasets.items() if item.external or item.is_virtual]
+    if outside:
+        raise DatasetFileError(f"{path}: {outside[0]} keeps its data outside the file (an external or virtual dataset)")
+    declared = {label: item.size * item.dtype.itemsize for label, item in datasets.items()}
+    stored = sum(item.id.get_storage_size() for item in datasets.values())
+    if sum(declared.values()) > max(MAX_HDF5_INFLATION * stored, HDF5_FREE_BYTES):
+        largest = max(declared, key=lambda label: declared[label])
+        raise DatasetFileError(
+            f"{path}: its shapes declare {sum(declared.values()):,} bytes ({largest} of shape {datasets[largest].shape} "
+            f"the largest) but the file stores {stored:,} bytes of them, less than 1/{MAX_HDF5_INFLATION} "
+            "(MAX_HDF5_INFLATION): unwritten or inflating data"
+        )
+
+
+@contextmanager
+def _file_errors() -> Iterator[None]:
+    """Raise the ValueErrors of checking a file's content as :class:`DatasetFileError`: one line on the command line."""
+    try:
+        yield
+    except DatasetFileError:
+        raise
+    except ValueError as error:
+        raise DatasetFileError(str(error)) from error
 
 
 def infer_action_space(name: str, actions: np.ndarray) -> spaces.Box:
@@ -257,7 +438,7 @@ def flatten_items(data: Any, space: spaces.Space, label: str) -> np.ndarray:
         parts = [flatten_items(data[key], subspace, f"{label} '{key}'") for key, subspace in space.spaces.items()]
         return np.concatenate(parts, axis=1)
     array = np.asarray(data)
-    return array.reshape(len(array), -1)
+    return array.reshape(len(array), int(np.prod(array.shape[1:])))
 
 
 def as_flags(values: Any, label: str, field: str) -> np.ndarray:
