@@ -2,16 +2,18 @@
 Faster optimizer steps on an optimizer's own state (so that it saves, loads and resumes as usual): the eager
 step calls fused Adam's kernel directly (:class:`FunctionalAdam`); the compiled step writes Adam with ``_foreach``
 ops (:func:`adam_update`) and compiles the whole gradient step, ``torch.autograd.grad`` included, as one graph
-(:func:`compile_step`).
+(:class:`CompiledStep`).
 """
 
+import warnings
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import torch as th
 import torch._dynamo
+from torch._dynamo.exc import TorchDynamoException
 
-# The torch.compile backend of compile_step (tests use "aot_eager": the same graph, without inductor's C++ build)
+# The torch.compile backend of CompiledStep (tests use "aot_eager": the same graph, without inductor's C++ build)
 COMPILE_BACKEND = "inductor"
 # torch.compile's mode per device type: CUDA graphs on a GPU (one launch per step), the default elsewhere
 COMPILE_MODES = {"cuda": "reduce-overhead"}
@@ -198,17 +200,39 @@ def descend(loss: th.Tensor, optimizer: StepOptimizer) -> None:
         optimizer.descend(loss)
 
 
-def compile_step(step: Callable[..., Any], device: th.device) -> Callable[..., Any]:
+class CompiledStep:
     """
+    A gradient step compiled as one graph (``fullgraph``: a graph break is an error; the first call compiles), that
+    runs eagerly, with one warning, from the first compile that fails on: any exception of its first call, or one
+    of torch's compiler on a later call that compiles another graph (a process killed while compiling can leave an
+    empty file in inductor's cache, on which every later compile of that graph fails). The eager step is the same
+    function, equal to the compiled one within float rounding; when it fails too, its own error is raised.
+
     :param step: A function doing a whole gradient step with :func:`descend` on :class:`AdamTensors`
     :param device: The device it runs on (on a GPU the graph is captured with CUDA graphs, :data:`COMPILE_MODES`)
-    :return: It compiled as one graph (``fullgraph``: a graph break is an error); the first call compiles
     """
-    mode = COMPILE_MODES.get(th.device(device).type) if COMPILE_BACKEND == "inductor" else None
-    compiled = th.compile(step, fullgraph=True, backend=COMPILE_BACKEND, mode=mode)
 
-    def run(*args: Any) -> Any:
-        with torch._dynamo.config.patch(DYNAMO_CONFIG):
-            return compiled(*args)
+    def __init__(self, step: Callable[..., Any], device: th.device):
+        self.step = step
+        mode = COMPILE_MODES.get(th.device(device).type) if COMPILE_BACKEND == "inductor" else None
+        self.compiled: Callable[..., Any] | None = th.compile(step, fullgraph=True, backend=COMPILE_BACKEND, mode=mode)
+        self._has_run = False
 
-    return run
+    def __call__(self, *args: Any) -> Any:
+        if self.compiled is None:
+            return self.step(*args)
+        try:
+            with torch._dynamo.config.patch(DYNAMO_CONFIG):
+                result = self.compiled(*args)
+        except Exception as error:
+            if self._has_run and not isinstance(error, TorchDynamoException):
+                raise
+            self.compiled = None
+            result = self.step(*args)
+            warnings.warn(
+                f"torch.compile of the gradient step failed ({type(error).__name__}: {' '.join(str(error).split())[:200]}): "
+                "the step runs eagerly from here on, the same update (inductor's cache, TORCHINDUCTOR_CACHE_DIR, may "
+                "hold a file left by a process killed while compiling: delete the cache to compile again)"
+            )
+        self._has_run = True
+        return result

@@ -29,7 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from sb3_rlad.common.entropy import check_ent_coef
 from sb3_rlad.common.env_util import make_env
-from sb3_rlad.common.fast_step import AdamTensors, FunctionalAdam, compile_step, unsupported_reason
+from sb3_rlad.common.fast_step import AdamTensors, CompiledStep, FunctionalAdam, unsupported_reason
 from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
@@ -199,7 +199,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if blocker is not None:
             raise ValueError(blocker)
         if self._compiled_update is None:
-            self._compiled_update = compile_step(self._update, self.device)
+            self._compiled_update = CompiledStep(self._update, self.device)
 
     def _update(self, *args: Any) -> tuple[dict[str, th.Tensor], th.Tensor | None]:
         """The algorithm's whole update of one batch, as a function of tensors (compilable algorithms)."""
