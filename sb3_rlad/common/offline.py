@@ -34,7 +34,14 @@ from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
-from sb3_rlad.common.safe_load import LITERALS_KEY, check_saved_algorithm, literal_objects, safe_custom_objects
+from sb3_rlad.common.safe_load import (
+    LITERALS_KEY,
+    ModelFileError,
+    check_model_zip,
+    check_saved_algorithm,
+    literal_objects,
+    safe_custom_objects,
+)
 from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.common.validation import check_sizes, is_finite_number, is_share, is_whole_number
 
@@ -721,7 +728,10 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
 
         By default nothing in the zip is unpickled: the objects SB3 pickles (spaces, policy class, schedule) are
         rebuilt from the literal description ``save()`` writes beside them (:mod:`sb3_rlad.common.safe_load`),
-        and a zip holding any other pickled object is refused with an :class:`UnsafeModelFileError`.
+        and a zip holding any other pickled object is refused with an :class:`UnsafeModelFileError`. Trusted or
+        not, a zip beyond the size limits, without an entry SB3 needs or with weights that do not load
+        weights-only or do not fit the policy is refused with a :class:`ModelFileError`
+        (:func:`~sb3_rlad.common.safe_load.check_model_zip`).
 
         :param path: The zip file
         :param env: Environment to evaluate (and check spaces) with; default: the dataset's env, if a dataset is given
@@ -736,11 +746,18 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         buffer = None if dataset is None else as_offline_buffer(dataset, device)
         if buffer is not None:
             env = _dataset_env(buffer, env)
+        check_model_zip(path)
         check_saved_algorithm(cls, path)
         if not trusted:
             custom_objects = {**safe_custom_objects(cls, path), **(custom_objects or {})}
             _accept_env_observation_space(custom_objects, env)
-        model = super().load(path, env=env, device=device, custom_objects=custom_objects, **kwargs)
+        try:
+            model = super().load(path, env=env, device=device, custom_objects=custom_objects, **kwargs)
+        # What SB3 raises on weights that do not fit the model: a KeyError after its own ValueError naming the missing
+        # ones, a RuntimeError listing the tensors of another shape (on several lines, joined here)
+        except (KeyError, RuntimeError) as error:
+            cause = error.__context__ if isinstance(error, KeyError) and error.__context__ is not None else error
+            raise ModelFileError(f"{path} cannot be loaded by {cls.__name__}: {' '.join(str(cause).split())}") from error
         if buffer is not None:
             model.set_dataset(buffer)
         return model

@@ -5,7 +5,8 @@ SB3 stores the objects of a model that JSON cannot hold (spaces, the policy clas
 bytes, and ``load()`` runs them. An offline algorithm of sb3-rlad also saves a literal description of those
 objects (``_literal_objects``, see :func:`literal_objects`); a safe load rebuilds them from it and hands them to
 SB3 as ``custom_objects``, so that SB3 never deserializes a pickle. Tensors are read by SB3 with
-``torch.load(weights_only=True)`` in both cases.
+``torch.load(weights_only=True)`` in both cases, and a zip is checked before SB3 reads it
+(:func:`check_model_zip`): sizes within limits, the entries SB3 needs, weights that load weights-only.
 """
 
 import functools
@@ -14,16 +15,21 @@ import io
 import json
 import os
 import zipfile
-from collections.abc import Callable
+import zlib
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
+
+from sb3_rlad.common.files import FileContentError, check_zip_size, read_zip_entry
 
 LITERALS_KEY = "_literal_objects"
 TRUSTED_ADVICE = "load(..., trusted=True) (on the command line: --trust-files) unpickles it; only for files you trust"
@@ -32,11 +38,22 @@ RUNTIME_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_
 # Where the classes of a literal policy_kwargs may come from
 CLASS_MODULES = ("torch.nn", "torch.optim")
 BOX_DTYPES = ("float16", "float32", "float64", "int8", "int16", "int32", "int64", "uint8")
+# Limits on a model zip once decompressed, checked before anything is read (a 4 MB zip can inflate to gigabytes):
+# its JSON "data" entry, and all its entries together, and the records of its weights' torch files together
+MAX_DATA_BYTES = 2**24
+MAX_MODEL_BYTES = 2**30
+# What SB3's load() fails without (on a KeyError, or on tensors of another shape than the default policy's)
+REQUIRED_DATA_KEYS = ("policy_class", "observation_space", "action_space", "policy_kwargs", "verbose")
+POLICY_ENTRY = "policy.pth"
 
 SelfAlgorithm = TypeVar("SelfAlgorithm", bound=BaseAlgorithm)
 
 
-class UnsafeModelFileError(ValueError):
+class ModelFileError(FileContentError):
+    """A model zip that cannot be loaded: no zip, beyond a size limit, an entry missing or unreadable."""
+
+
+class UnsafeModelFileError(ModelFileError):
     """A model zip holds an object that can only be loaded by running its pickle."""
 
 
@@ -100,6 +117,30 @@ def load_pickled(cls: type[SelfAlgorithm], path: str | Path, device: str, truste
     return cls.load(path, device=device)
 
 
+def check_model_zip(path: Any) -> None:
+    """
+    Refuse a zip that SB3's ``load()`` would fail on with a traceback, or that would fill the memory: entries
+    beyond :data:`MAX_DATA_BYTES` (``data``) and :data:`MAX_MODEL_BYTES` (all, and the weights' records) once
+    decompressed, no key of :data:`REQUIRED_DATA_KEYS` or no ``policy.pth``, weights that are no weights-only torch
+    file.
+
+    :param path: The zip: a path (``.zip`` may be left out, as in SB3) or a binary file object
+    :raise ModelFileError: Naming the entry at fault
+    """
+    name, data = _read_data(path)
+    missing = [key for key in REQUIRED_DATA_KEYS if key not in data]
+    if missing:
+        raise ModelFileError(f"{name}: its 'data' entry lacks {', '.join(missing)}, which loading needs")
+    with _open_zip(path) as (name, archive):
+        weights = [entry for entry in archive.namelist() if entry.endswith(".pth")]
+        if POLICY_ENTRY not in weights:
+            raise ModelFileError(f"{name} has no {POLICY_ENTRY!r} entry (the policy's weights)")
+        records = sum(_check_weights(read_zip_entry(archive, entry, MAX_MODEL_BYTES, name), f"{name}: entry {entry!r}")
+                      for entry in weights)  # fmt: skip
+    if records > MAX_MODEL_BYTES:
+        raise ModelFileError(f"{name}: its weights declare {records:,} bytes once decompressed, more than {MAX_MODEL_BYTES:,}")
+
+
 def check_saved_algorithm(algorithm: type[BaseAlgorithm], path: Any) -> None:
     """
     Refuse a zip that another algorithm saved (SB3 would load an SAC zip into an RLAD class, its missing settings
@@ -160,6 +201,24 @@ def safe_custom_objects(algorithm: type[BaseAlgorithm], path: Any) -> dict[str, 
 
 def _read_data(path: Any) -> tuple[str, dict[str, Any]]:
     """:return: A name for messages, and the zip's ``data`` entry as JSON"""
+    with _open_zip(path) as (name, archive):
+        try:
+            data = json.loads(read_zip_entry(archive, "data", MAX_DATA_BYTES, name))
+        except (KeyError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise UnsafeModelFileError(
+                f"{name} is not a model zip saved by SB3 (no readable 'data' entry): {error}"
+            ) from error
+    if not isinstance(data, dict):
+        raise UnsafeModelFileError(f"{name}: the 'data' entry is not a JSON object")
+    return name, data
+
+
+@contextmanager
+def _open_zip(path: Any) -> Iterator[tuple[str, zipfile.ZipFile]]:
+    """
+    :param path: A path (``.zip`` may be left out, as in SB3) or a binary file object, rewound afterwards
+    :return: A name for messages, and the open zip, its entries' declared sizes checked
+    """
     if isinstance(path, str | os.PathLike):
         path = Path(path)
         if not path.exists() and path.with_name(path.name + ".zip").exists():
@@ -169,17 +228,45 @@ def _read_data(path: Any) -> tuple[str, dict[str, Any]]:
         name = getattr(path, "name", type(path).__name__)
     try:
         with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data"))
-    except FileNotFoundError:
+            check_zip_size(archive, MAX_MODEL_BYTES, name)
+            yield name, archive
+    except (FileNotFoundError, ModelFileError):
         raise
-    except (zipfile.BadZipFile, KeyError, ValueError, OSError) as error:
-        raise UnsafeModelFileError(f"{name} is not a model zip saved by SB3 (no readable 'data' entry): {error}") from error
+    except FileContentError as error:
+        raise ModelFileError(str(error)) from error
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError) as error:
+        raise UnsafeModelFileError(f"{name} is not a model zip saved by SB3 (not a readable zip): {error}") from error
     finally:
         if isinstance(path, io.IOBase):
             path.seek(0)
-    if not isinstance(data, dict):
-        raise UnsafeModelFileError(f"{name}: the 'data' entry is not a JSON object")
-    return name, data
+
+
+def _check_weights(content: bytes, label: str) -> int:
+    """:return: The bytes a torch file's records hold once decompressed, after loading it weights-only"""
+    stream = io.BytesIO(content)
+    try:
+        size = _records_size(stream, label) if zipfile.is_zipfile(stream) else len(content)
+        th.load(io.BytesIO(content), map_location="cpu", weights_only=True)
+    except ModelFileError:
+        raise
+    # Foreign bytes make the unpickler fail in many ways (BadZipFile, UnpicklingError, RuntimeError, EOFError, ...)
+    except Exception as error:
+        raise ModelFileError(
+            f"{label} is not a torch file of tensors and primitive types (what torch.load(weights_only=True) reads): "
+            f"reading it raised {type(error).__name__}"
+        ) from error
+    return size
+
+
+def _records_size(stream: io.BytesIO, label: str) -> int:
+    """:return: The bytes the records of a torch file (a zip) declare, refused beyond :data:`MAX_MODEL_BYTES`"""
+    with zipfile.ZipFile(stream) as records:
+        declared = sum(info.file_size for info in records.infolist())
+    if declared > MAX_MODEL_BYTES:
+        raise ModelFileError(
+            f"{label}: its records declare {declared:,} bytes once decompressed, more than {MAX_MODEL_BYTES:,}"
+        )
+    return declared
 
 
 def _literal(name: str, literals: dict[str, Any], key: str) -> Any:
