@@ -132,8 +132,20 @@ def test_a_trained_agent_that_is_no_zip_is_refused_by_name(
     path = tmp_path / "agent.zip"
     path.write_bytes(content)
     message = refusal(train.main, continue_args(path, tmp_path / "logs"), capsys)
-    assert message.startswith(f"{TRAIN}-i/--trained-agent {path} is not a readable model zip: ")
-    assert not (tmp_path / "logs").exists()
+    assert message.startswith(TRAIN) and str(path) in message
+    assert not (tmp_path / "logs").exists()  # not even the algorithm's folder
+
+
+def test_a_zip_of_another_algorithm_is_refused_by_its_algo_before_its_values(
+    agent: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """Its values (RLADSAC's entropy coefficient) would be refused in the terms of the --algo given."""
+    argv = [*continue_args(agent, agent.parents[2]), "--algo", "rlad_td3"]
+    message = refusal(train.main, argv, capsys)
+    assert message.endswith(
+        "was saved by RLADSAC, not by RLADTD3: load it with RLADSAC.load() (on the command line: --algo rlad_sac)\n"
+    )
+    assert not (agent.parents[2] / "rlad_td3").exists()
 
 
 def test_a_trained_agent_continues_on_the_env_dataset_and_says_so(agent: Path, capsys: pytest.CaptureFixture) -> None:

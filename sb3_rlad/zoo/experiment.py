@@ -21,7 +21,7 @@ from sb3_rlad.common.files import FileContentError
 from sb3_rlad.common.names import normalized_dataset_id
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.safe_load import ModelClassError, UnsafeModelFileError
+from sb3_rlad.common.safe_load import ModelClassError, UnsafeModelFileError, check_saved_algorithm
 from sb3_rlad.common.validation import is_finite_number, is_whole_number
 from sb3_rlad.datasets import ensure_pendulum_dataset
 from sb3_rlad.detectors import DetectorFileError
@@ -302,8 +302,13 @@ def load_algorithm(algo: str, path: Path, **kwargs: Any) -> OfflineAlgorithm:
     try:
         return ALGOS[algo].load(path, **kwargs)
     except ModelClassError as error:
-        names = [name for name, algorithm in ALGOS.items() if algorithm.__name__ == error.saved]
-        raise ConfigError(f"{error}" + (f" (on the command line: --algo {names[0]})" if names else "")) from error
+        raise _naming_the_algo(error) from error
+
+
+def _naming_the_algo(error: ModelClassError) -> ConfigError:
+    """:return: The error of a zip that another algorithm saved, naming the ``--algo`` that loads it"""
+    names = [name for name, algorithm in ALGOS.items() if algorithm.__name__ == error.saved]
+    return ConfigError(f"{error}" + (f" (on the command line: --algo {names[0]})" if names else ""))
 
 
 def _callbacks(
@@ -370,7 +375,12 @@ def _trained_agent_config(
 
 def _trained_agent(args: argparse.Namespace, hyperparams: dict[str, Any]) -> TrainedAgent:
     """:return: The ``-i`` agent, its zip's values checked; ``hyperparams`` take its run's dataset transforms"""
-    agent = TrainedAgent.read(args.algo, Path(args.trained_agent))
+    path = Path(args.trained_agent)
+    try:  # first: another algorithm's values would be refused in its own terms
+        check_saved_algorithm(ALGOS[args.algo], path)
+    except ModelClassError as error:
+        raise _naming_the_algo(error) from error
+    agent = TrainedAgent.read(args.algo, path)
     agent.check(args.algo, hyperparams)
     hyperparams["dataset_kwargs"] = dataset_kwargs(agent.hyperparams(hyperparams))
     return agent
