@@ -125,6 +125,16 @@ def test_a_trained_agent_records_the_values_its_zip_holds(agent: Path) -> None:
     assert (model.gamma, model.tau, model.num_timesteps) == (0.95, 0.02, 8)
 
 
+def test_a_zip_whose_network_is_beyond_the_limit_is_refused_before_it_is_built(
+    agent: Path, capsys: pytest.CaptureFixture, no_large_layer: None
+) -> None:
+    """SB3's load() builds the zip's net_arch before it reads the weights (a 40 GB allocation attempt)."""
+    tamper(agent, policy_kwargs={"net_arch": [100_000, 100_000], "use_sde": False})
+    message = refusal(train.main, continue_args(agent, agent.parents[2]), capsys)
+    assert message.startswith(f"{TRAIN}policy_kwargs net_arch [100000, 100000] of rlad_sac makes networks of 10,000,")
+    assert run_folders(agent.parents[2]) == [f"{SLUG}_1"]
+
+
 @pytest.mark.parametrize("content", [b"not a zip", b"PK\x03\x04 truncated"], ids=["garbage", "truncated"])
 def test_a_trained_agent_that_is_no_zip_is_refused_by_name(
     content: bytes, tmp_path: Path, capsys: pytest.CaptureFixture
