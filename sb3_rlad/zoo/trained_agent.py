@@ -9,14 +9,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from sb3_rlad.common.files import read_zip_entry
 from sb3_rlad.common.overrides import ConfigError
-from sb3_rlad.common.safe_load import LITERALS_KEY
+from sb3_rlad.common.safe_load import LITERALS_KEY, MAX_DATA_BYTES
 from sb3_rlad.rlad import RLADMixin
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import check_learning_rates, hyperparameter_defaults, load_yaml
 from sb3_rlad.zoo.runs import CONFIG_FILE
 
-# What reading the data entry of a file that is not a model zip raises
+# What reading the data entry of a file that is not a model zip raises (ValueError: also one beyond the size limit)
 ZIP_ERRORS = (OSError, KeyError, ValueError, zipfile.BadZipFile)
 
 
@@ -47,7 +48,7 @@ class TrainedAgent:
         """
         try:
             with zipfile.ZipFile(path) as archive:
-                data = json.loads(archive.read("data"))
+                data = json.loads(read_zip_entry(archive, "data", MAX_DATA_BYTES, str(path)))
         except ZIP_ERRORS as error:
             raise ConfigError(f"-i/--trained-agent {path} is not a readable model zip: {error}") from error
         if not isinstance(data, dict):
