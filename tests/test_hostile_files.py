@@ -26,7 +26,7 @@ from gymnasium.envs.registration import EnvSpec
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from stable_baselines3.common.monitor import Monitor
-from test_hardening import _write_d4rl
+from test_hardening import N_ROWS, _write_d4rl
 from test_security import _tamper, _with_env_spec
 
 from sb3_rlad import OfflineReplayBuffer, train
@@ -184,6 +184,20 @@ def test_a_d4rl_file_of_compressed_zeros_is_refused_and_one_of_compressed_data_l
                            "timeouts": np.arange(5000) % 1000 == 999}.items():  # fmt: skip
             file.create_dataset(key, data=value, compression="gzip", shuffle=True)
     assert len(OfflineReplayBuffer.from_d4rl_hdf5(real, device="cpu").rewards) == 5000 - 5  # the timed-out rows
+
+
+def test_a_d4rl_field_kept_in_another_file_is_refused(tmp_path: Path) -> None:
+    """An external dataset reads whatever file it names: a dataset file must hold its data itself."""
+    (tmp_path / "elsewhere").write_bytes(bytes(8 * N_ROWS))
+    path = _write_d4rl(tmp_path / "hopper_medium-v2.hdf5")
+    with h5py.File(path, "r+") as file:
+        del file["rewards"]
+        file.create_dataset(
+            "rewards", shape=(N_ROWS,), dtype=np.float64, external=[(str(tmp_path / "elsewhere"), 0, 8 * N_ROWS)]
+        )
+    with pytest.raises(DatasetFileError) as error:
+        OfflineReplayBuffer.from_d4rl_hdf5(path, device="cpu")
+    assert one_line(error, path) == f"{path}: 'rewards' keeps its data outside the file (an external or virtual dataset)"
 
 
 @EXAMPLES

@@ -363,11 +363,14 @@ def check_stored_sizes(path: Path, datasets: dict[str, h5py.Dataset]) -> None:
     :param datasets: The datasets to be read, by their names in messages
     :raise DatasetFileError: Naming the largest dataset
     """
-    outside = [label for label, item in datasets.items() if item.external or item.is_virtual]
-    if outside:
-        raise DatasetFileError(f"{path}: {outside[0]} keeps its data outside the file (an external or virtual dataset)")
-    declared = {label: item.size * item.dtype.itemsize for label, item in datasets.items()}
-    stored = sum(item.id.get_storage_size() for item in datasets.values())
+    declared: dict[str, int] = {}
+    stored = 0
+    for label, item in datasets.items():
+        layout = item.id.get_create_plist()
+        if layout.get_layout() == h5py.h5d.VIRTUAL or layout.get_external_count() > 0:
+            raise DatasetFileError(f"{path}: {label} keeps its data outside the file (an external or virtual dataset)")
+        declared[label] = item.size * item.dtype.itemsize
+        stored += item.id.get_storage_size()
     if sum(declared.values()) > max(MAX_HDF5_INFLATION * stored, HDF5_FREE_BYTES):
         largest = max(declared, key=lambda label: declared[label])
         raise DatasetFileError(
