@@ -315,7 +315,7 @@ def test_a_failed_compile_falls_back_to_the_eager_update_with_one_warning(monkey
     def poisoned_compile(step: Any, **_: Any) -> Any:
         def compiled(*args: Any) -> Any:
             calls.append(args)
-            raise RuntimeError("InductorError: OSError: /tmp/torchinductor_user/xy/cxy.so: file too short")
+            raise RuntimeError("InductorError: OSError: cxy.so: file too short")
 
         return compiled
 
