@@ -2,6 +2,7 @@
 
 from typing import Any
 
+import torch as th
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
@@ -37,49 +38,36 @@ def _layer_norm_mlp(input_dim: int, net_arch: list[int], activation_fn: type[nn.
     return nn.Sequential(*layers, nn.Linear(input_dim, 1))
 
 
-class LayerNormTD3Policy(TD3Policy):
+class LayerNormCriticMixin:
     """
-    SB3's ``TD3Policy`` with :class:`LayerNormCritic` critics.
+    Makes an SB3 actor-critic policy's critics :class:`LayerNormCritic` (its ``make_critic``).
 
     :param critic_layer_norm: LayerNorm in the critics' hidden layers (False: SB3's ``ContinuousCritic``)
-    :param args: ``TD3Policy``'s positional arguments
-    :param kwargs: ``TD3Policy``'s keyword arguments
+    :param args: The policy's positional arguments
+    :param kwargs: The policy's keyword arguments
     """
 
+    critic_kwargs: dict[str, Any]
+    device: th.device
+
     def __init__(self, *args: Any, critic_layer_norm: bool = True, **kwargs: Any) -> None:
-        # Read by make_critic(), which TD3Policy's constructor calls
+        # Read by make_critic(), which the policy's constructor calls
         self.critic_layer_norm = critic_layer_norm
         super().__init__(*args, **kwargs)
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
         if not self.critic_layer_norm:
-            return super().make_critic(features_extractor)
-        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+            return super().make_critic(features_extractor)  # type: ignore[misc]
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)  # type: ignore[attr-defined]
         return LayerNormCritic(**critic_kwargs).to(self.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "critic_layer_norm": self.critic_layer_norm}
+        return {**super()._get_constructor_parameters(), "critic_layer_norm": self.critic_layer_norm}  # type: ignore[misc]
 
 
-class LayerNormSACPolicy(SACPolicy):
-    """
-    SB3's ``SACPolicy`` with :class:`LayerNormCritic` critics.
+class LayerNormTD3Policy(LayerNormCriticMixin, TD3Policy):
+    """SB3's ``TD3Policy`` with :class:`LayerNormCritic` critics (``critic_layer_norm=False``: SB3's own)."""
 
-    :param critic_layer_norm: LayerNorm in the critics' hidden layers (False: SB3's ``ContinuousCritic``)
-    :param args: ``SACPolicy``'s positional arguments
-    :param kwargs: ``SACPolicy``'s keyword arguments
-    """
 
-    def __init__(self, *args: Any, critic_layer_norm: bool = True, **kwargs: Any) -> None:
-        # Read by make_critic(), which SACPolicy's constructor calls
-        self.critic_layer_norm = critic_layer_norm
-        super().__init__(*args, **kwargs)
-
-    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
-        if not self.critic_layer_norm:
-            return super().make_critic(features_extractor)
-        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return LayerNormCritic(**critic_kwargs).to(self.device)
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "critic_layer_norm": self.critic_layer_norm}
+class LayerNormSACPolicy(LayerNormCriticMixin, SACPolicy):
+    """SB3's ``SACPolicy`` with :class:`LayerNormCritic` critics (``critic_layer_norm=False``: SB3's own)."""
