@@ -1,15 +1,12 @@
-# Hyperparameters of bc (BC, deterministic MSE behaviour cloning) for python -m sb3_rlad.train /
-# sb3_rlad.benchmark (RL Zoo's format: one entry per dataset id, 'default' for the others; an entry is used
-# whole, shared values are YAML anchors). Besides the constructor arguments of BC: n_timesteps (gradient
-# steps), dataset (Minari id(s) to load when they differ from the key; several are concatenated) and
-# dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - The BC baseline of TD3+BC (Fujimoto & Gu 2021, arXiv:2106.06860) and CORL (Tarasov et al. 2022):
-#   1M gradient steps, batch 256, Adam learning rate 3e-4, 256x256 MLP, observations normalized with the
-#   dataset's mean and std (dataset_kwargs normalize_observations). BC has no critic: no gamma, tau.
-# - Pendulum (the embedded random-policy dataset): 20000 steps and learning rate 1e-3 as td3.yml's entry.
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset.
+# bc: BC (deterministic MSE behaviour cloning), for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: BC's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - 1M steps, batch 256, Adam 3e-4, 256x256 MLP: the BC baseline of TD3+BC (arXiv:2106.06860) and of CORL.
+# - Observations standardized with the dataset's mean and std (normalize_observations): TD3+BC's and CORL's.
+# - No gamma or tau: BC has no critic.
+# - Pendulum entry: 20000 steps and learning rate 1e-3, as td3.yml's.
+# No per-dataset search: an entry differs from 'default' only in its dataset.
 
 default: &bc-defaults
   n_timesteps: !!float 1e6

@@ -1,25 +1,19 @@
-# Hyperparameters of bear (BEAR) for python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format:
-# one entry per dataset id, 'default' for the others; an entry is used whole, shared values are YAML anchors).
-# Besides the constructor arguments of BEAR: n_timesteps (gradient steps), dataset (Minari id(s) to load
-# when they differ from the key; several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - d3rlpy's D4RL MuJoCo reproduction (takuseno/d3rlpy reproductions/offline/bear.py, commit 38c34b6, with
-#   BEARConfig's defaults for what it leaves out): actor learning rate 1e-4, critic 3e-4, VAE 3e-4 (750x750,
-#   latent 2 x action_dim, KL weight 0.5), Lagrange multiplier learning rate 1e-3 from 1.0 (log clipped to
-#   [-5, 10]), batch 256, 256x256 actor and 2 critics, lambda 0.75, 10 target samples, 4 MMD samples,
-#   threshold 0.05, sigma 20, the Laplacian kernel (Gaussian for halfcheetah), 40,000 warm-start steps,
-#   100 evaluation samples, no entropy term (its temperature is fixed at 1e-20: ent_coef 0), gamma 0.99,
-#   tau 0.005. rail-berkeley/d4rl_evaluations (bear/examples/bear_hdf5_d4rl.py, rlkit/torch/sac/bear.py)
-#   uses the same values.
-# - n_timesteps: the project's D4RL protocol (CORL: 1M gradient steps; d3rlpy's script runs 500k).
-# - Pendulum (the embedded random-policy dataset): untuned; 20000 steps and learning rate 1e-3 (actor and
-#   critic) as the other configs' entry (RL Zoo's Pendulum-v1 SAC), warm start 8% of the run as d3rlpy's 40k of 500k.
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset and kernel.
+# bear: BEAR, for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: BEAR's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - BEAR's values: d3rlpy's reproductions/offline/bear.py (commit 38c34b6), BEARConfig's defaults for the rest.
+# - The same values: the authors' rail-berkeley/d4rl_evaluations (bear/examples/bear_hdf5_d4rl.py).
+# - Learning rates: actor 1e-4, critic 3e-4, VAE 3e-4, Lagrange multiplier 1e-3 from lagrange_init 1.0 (d3rlpy).
+# - VAE 750x750 with KL weight 0.5, 256x256 actor, 2 critics, ensemble_lambda 0.75, 10 target samples (d3rlpy).
+# - MMD: 4 samples, threshold 0.05, sigma 20, Laplacian kernel (Gaussian on halfcheetah) (d3rlpy).
+# - 40,000 warm-start steps, 100 evaluation samples, ent_coef 0 (no entropy term), batch 256 (d3rlpy).
+# - gamma 0.99, tau 0.005: d3rlpy's; n_timesteps 1M: CORL's D4RL protocol (d3rlpy's script runs 500k).
+# - Pendulum entry: 20000 steps, learning rates 1e-3 as the other configs'; warm start 8% of the run as d3rlpy's.
+# No per-dataset search: an entry differs from 'default' only in its dataset and kernel.
 
 default: &bear-defaults
-  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
-  # environment step from the first step
+  # --finetune-steps N: half of each batch from the dataset (RLPD's symmetric sampling), one update per step
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'

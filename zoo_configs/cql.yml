@@ -1,26 +1,18 @@
-# Hyperparameters of cql (CQL) for python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format:
-# one entry per dataset id, 'default' for the others; an entry is used whole, shared values are YAML anchors).
-# Besides the constructor arguments of CQL: n_timesteps (gradient steps), dataset (Minari id(s) to load
-# when they differ from the key; several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - CORL (Tarasov et al. 2022), configs/offline/cql/<env>/<dataset>_v2.yaml for the D4RL MuJoCo tasks:
-#   1M gradient steps, batch 256, cql_alpha 10, 10 sampled actions (uniform, pi(s), pi(s')) with importance
-#   sampling, no max-backup, no entropy in the backup, no behaviour-cloning warm start (bc_steps 0), critic
-#   learning rate 3e-4, actor and entropy-coefficient learning rate 3e-5, automatic entropy tuning with target
-#   entropy -action_dim, gamma 0.99, tau 0.005, observations normalized with the dataset's mean and std
-#   (dataset_kwargs normalize_observations). CORL's hopper-medium config alone also rescales rewards; not here.
-# - CORL's Adroit configs (pen/hammer/door/relocate human and cloned): the Lagrange variant,
-#   cql_alpha 1 and target gap (lagrange_threshold) 5.
-# - Networks: 256x256 MLPs (CORL and the authors use three hidden layers of 256; the other algorithms here use two).
-# - Pendulum (the embedded random-policy dataset): 20000 steps and learning rates 1e-3 as sac.yml's entry
-#   (RL Zoo's tuned Pendulum-v1 values for SAC).
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset and in the
-# Adroit entries' Lagrange settings.
+# cql: CQL, for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: CQL's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - CORL's configs/offline/cql/<env>/<dataset>_v2.yaml (D4RL MuJoCo): 1M steps, batch 256, cql_alpha 10.
+# - Also CORL's: 10 sampled actions, no entropy in the backup, bc_steps 0 (no BC warm start), gamma 0.99, tau 0.005.
+# - Also CORL's: critic learning rate 3e-4, actor and entropy learning rate 3e-5, standardized observations.
+# - Raw rewards (CORL's hopper-medium config alone rescales them).
+# - Adroit entries: CORL's Adroit configs, the Lagrange variant, cql_alpha 1, target gap (lagrange_threshold) 5.
+# - Networks 256x256, as the other algorithms here (CORL and the CQL authors use 3x256).
+# - Pendulum entry: 20000 steps and learning rates 1e-3, as sac.yml's (RL Zoo's Pendulum-v1 SAC).
+# No per-dataset search: an entry differs from its domain's entry only in its dataset.
 
 default: &cql-defaults
-  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
-  # environment step from the first step
+  # --finetune-steps N: half of each batch from the dataset (RLPD's symmetric sampling), one update per step
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'

@@ -1,17 +1,12 @@
-# Hyperparameters of gaussian_bc (GaussianBC, Gaussian maximum-likelihood behaviour cloning) for
-# python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format: one entry per dataset id, 'default' for the
-# others; an entry is used whole, shared values are YAML anchors). Besides the constructor arguments of
-# GaussianBC: n_timesteps (gradient steps), dataset (Minari id(s) to load when they differ from the key;
-# several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - The training settings of bc.yml (the BC baseline of TD3+BC, arXiv:2106.06860, and CORL): 1M gradient
-#   steps, batch 256, Adam learning rate 3e-4, 256x256 MLP, observations normalized with the dataset's mean
-#   and std (dataset_kwargs normalize_observations). No critic: no gamma, tau.
-# - The policy is IQL's (Kostrikov et al. 2021, arXiv:2110.06169, and its authors' code): a tanh mean and a
-#   learned state-independent log std, initialised at 0 and clamped to [-5, 2] (GaussianPolicy's defaults).
-# - Pendulum (the embedded random-policy dataset): 20000 steps and learning rate 1e-3 as td3.yml's entry.
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset.
+# gaussian_bc: GaussianBC (maximum-likelihood Gaussian behaviour cloning), for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: GaussianBC's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - Training values: bc.yml's (1M steps, batch 256, Adam 3e-4, 256x256 MLP, standardized observations).
+# - The policy: IQL's (arXiv:2110.06169), a tanh mean and a learned state-independent log std in [-5, 2].
+# - No gamma or tau: no critic.
+# - Pendulum entry: 20000 steps and learning rate 1e-3, as td3.yml's.
+# No per-dataset search: an entry differs from 'default' only in its dataset.
 
 default: &gaussian-bc-defaults
   n_timesteps: !!float 1e6

@@ -1,23 +1,17 @@
-# Hyperparameters of iql (IQL) for python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format: one
-# entry per dataset id, 'default' for the others; an entry is used whole, shared values are YAML anchors).
-# Besides the constructor arguments of IQL: n_timesteps (gradient steps), dataset (Minari id(s) to load
-# when they differ from the key; several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - IQL (Kostrikov et al. 2021, arXiv:2110.06169, and github.com/ikostrikov/implicit_q_learning,
-#   configs/mujoco_config.py): expectile 0.7, beta (inverse temperature) 3.0, advantage weights clipped at
-#   100, 1M gradient steps, batch 256, Adam learning rate 3e-4 (actor, critics and V), the actor's cosine-decayed
-#   to 0 over the run, gamma 0.99, tau 0.005, 256x256 MLPs, raw observations, and for the MuJoCo tasks rewards
-#   scaled by 1000 / (max - min episode return): dataset_kwargs reward_scale return_range.
-# - Adroit: the authors' configs/kitchen_config.py (used for Kitchen and Adroit): beta 0.5 and raw rewards;
-#   its actor dropout 0.1 is not implemented here.
-# - Pendulum (the embedded random-policy dataset): 20000 steps and learning rate 1e-3 as td3.yml's entry
-#   (RL Zoo's tuned Pendulum-v1 values for SAC), raw rewards.
-# Untuned: no per-dataset search was run; an entry differs from its domain's defaults only in its dataset.
+# iql: IQL, for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: IQL's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - IQL (arXiv:2110.06169), its authors' configs/mujoco_config.py: expectile 0.7, beta 3.0, max_weight 100.
+# - Also theirs: 1M steps, batch 256, Adam 3e-4 (actor, critics, V), the actor's cosine decay to 0 over the run.
+# - Also theirs: gamma 0.99, tau 0.005, 256x256 MLPs, raw observations.
+# - MuJoCo entries: rewards scaled by 1000 / (max - min episode return), the authors' (reward_scale return_range).
+# - Adroit entries: beta 0.5 and raw rewards, the authors' configs/kitchen_config.py (its actor dropout: not here).
+# - Pendulum entry: 20000 steps and learning rate 1e-3, as td3.yml's, raw rewards.
+# No per-dataset search: an entry differs from its domain's entry only in its dataset.
 
 default: &iql-defaults
-  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
-  # environment step from the first step
+  # --finetune-steps N: half of each batch from the dataset (RLPD's symmetric sampling), one update per step
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'

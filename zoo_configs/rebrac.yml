@@ -1,17 +1,14 @@
-# Hyperparameters of rebrac (ReBRAC) for python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format:
-# one entry per dataset id, 'default' for the others; an entry is used whole, shared values are YAML anchors).
-# Besides the constructor arguments of ReBRAC: n_timesteps (gradient steps), dataset (Minari id(s) to load
-# when they differ from the key; several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - ReBRAC (Tarasov et al. 2023, arXiv:2305.09836) as CORL runs it (algorithms/offline/rebrac.py): 1M gradient
-#   steps, Adam learning rate 1e-3 (actor and critic), batch 1024, 3x256 networks, LayerNorm in the critic,
-#   gamma 0.99, tau 0.005, policy_delay 2, target noise 0.2 clipped at 0.5, Q-normalized actor loss.
-# - actor_beta and critic_beta: the paper's per-dataset D4RL MuJoCo values (CORL's
-#   configs/offline/rebrac/<env>/<dataset>_v2.yaml), on the local datasets of the same D4RL names; 'default' is
-#   the median of those values (0.01, 0.01).
-# - Observations standardized with the dataset's mean and std (d3rlpy's ReBRAC reproduction).
-# - Pendulum (the embedded random-policy dataset): 20000 steps as td3.yml's entry.
+# rebrac: ReBRAC, for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: ReBRAC's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - ReBRAC (arXiv:2305.09836) as CORL's algorithms/offline/rebrac.py: 1M steps, Adam 1e-3, batch 1024, 3x256 MLPs.
+# - Also CORL's: LayerNorm critic, gamma 0.99, tau 0.005, policy_delay 2, target noise 0.2 clipped at 0.5.
+# - Also CORL's: the actor loss's Q term normalized by its batch mean |Q| (normalize_q).
+# - actor_beta, critic_beta of the MuJoCo entries: the paper's, CORL's configs/offline/rebrac/<env>/<dataset>_v2.yaml.
+# - 'default' betas (0.01, 0.01): the median of the paper's MuJoCo values.
+# - Observations standardized with the dataset's mean and std: d3rlpy's ReBRAC reproduction.
+# - Pendulum entry: 20000 steps, as td3.yml's.
 
 default: &rebrac-defaults
   n_timesteps: !!float 1e6
@@ -72,7 +69,7 @@ mini-d4rl/halfcheetah/medium-expert-v0:
   critic_beta: 0.1
   dataset: [mini-d4rl/halfcheetah/medium-v0, mini-d4rl/halfcheetah/expert-v0]
 
-# === The paper's 8 Adroit tasks (Minari's D4RL ports): the default betas (not measured here) ===
+# === The paper's 8 Adroit tasks (Minari's D4RL ports): the 'default' betas ===
 D4RL/pen/human-v2:
   <<: *rebrac-defaults
 D4RL/pen/cloned-v2:

@@ -1,26 +1,20 @@
-# Hyperparameters of rlad_bear (RLADBEAR) for python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format:
-# one entry per dataset id, 'default' for the others; an entry is used whole, shared values are YAML anchors).
-# Besides the constructor arguments of RLADBEAR: n_timesteps (gradient steps), dataset (Minari id(s) to load
-# when they differ from the key; several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - d3rlpy's D4RL MuJoCo reproduction (takuseno/d3rlpy reproductions/offline/bear.py, commit 38c34b6, with
-#   BEARConfig's defaults for what it leaves out): actor learning rate 1e-4, critic 3e-4, VAE 3e-4 (750x750,
-#   latent 2 x action_dim, KL weight 0.5), Lagrange multiplier learning rate 1e-3 from 1.0 (log clipped to
-#   [-5, 10]), batch 256, 256x256 actor and 2 critics, lambda 0.75, 10 target samples, 4 MMD samples,
-#   threshold 0.05, sigma 20, the Laplacian kernel (Gaussian for halfcheetah), 40,000 warm-start steps,
-#   100 evaluation samples, no entropy term (its temperature is fixed at 1e-20: ent_coef 0), gamma 0.99,
-#   tau 0.005. rail-berkeley/d4rl_evaluations (bear/examples/bear_hdf5_d4rl.py, rlkit/torch/sac/bear.py)
-#   uses the same values.
-# - RLAD: the score as an actor penalty (below).
-# - n_timesteps: the project's D4RL protocol (CORL: 1M gradient steps; d3rlpy's script runs 500k).
-# - Pendulum (the embedded random-policy dataset): untuned; 20000 steps and learning rate 1e-3 (actor and
-#   critic) as the other configs' entry (RL Zoo's Pendulum-v1 SAC), warm start 8% of the run as d3rlpy's 40k of 500k.
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset and kernel.
+# rlad_bear: RLADBEAR (BEAR with the RLAD terms), for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: RLADBEAR's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - BEAR's values: d3rlpy's reproductions/offline/bear.py (commit 38c34b6), BEARConfig's defaults for the rest.
+# - The same values: the authors' rail-berkeley/d4rl_evaluations (bear/examples/bear_hdf5_d4rl.py).
+# - Learning rates: actor 1e-4, critic 3e-4, VAE 3e-4, Lagrange multiplier 1e-3 from lagrange_init 1.0 (d3rlpy).
+# - VAE 750x750 with KL weight 0.5, 256x256 actor, 2 critics, ensemble_lambda 0.75, 10 target samples (d3rlpy).
+# - MMD: 4 samples, threshold 0.05, sigma 20, Laplacian kernel (Gaussian on halfcheetah) (d3rlpy).
+# - 40,000 warm-start steps, 100 evaluation samples, ent_coef 0 (no entropy term), batch 256 (d3rlpy).
+# - gamma 0.99, tau 0.005: d3rlpy's; n_timesteps 1M: CORL's D4RL protocol (d3rlpy's script runs 500k).
+# - Pendulum entry: 20000 steps, learning rates 1e-3 as the other configs'; warm start 8% of the run as d3rlpy's.
+# - RLAD terms: RLADBEAR's defaults, the recommended setting (sb3_rlad.rlad.setting; docs: the RLAD page).
+# No per-dataset search: an entry differs from 'default' only in its dataset and kernel.
 
 default: &rlad-bear-defaults
-  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
-  # environment step from the first step; the penalties keep their strength
+  # --finetune-steps N: half of each batch from the dataset (RLPD's), one update per step, penalties kept
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1, penalty_decay_steps=0)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
@@ -42,7 +36,7 @@ default: &rlad-bear-defaults
   warmup_steps: 40000
   vae_kl_weight: 0.5
   policy_kwargs: "dict(net_arch=[256, 256], n_critics=2, vae_net_arch=[750, 750], n_eval_samples=100)"
-  # The RLAD terms: the class's defaults, the recommended setting (one rule for every dataset; docs: the RLAD page)
+  # The RLAD terms: the class's defaults, the recommended setting (sb3_rlad.rlad.setting)
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.

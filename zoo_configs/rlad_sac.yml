@@ -1,21 +1,15 @@
-# Hyperparameters of rlad_sac for python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format:
-# one entry per dataset id, 'default' for the others; an entry is used whole, shared values are YAML anchors).
-# Besides the constructor arguments of RLADSAC: n_timesteps (gradient steps), dataset (Minari id(s) to load
-# when they differ from the key; several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - D4RL protocol as run by CORL (Tarasov et al. 2022) and the paper's MuJoCo/Adroit tables: 1M gradient
-#   steps, batch 256, Adam learning rate 3e-4, gamma 0.99, tau 0.005, 256x256 MLPs; evaluation every
-#   5,000 steps over 10 episodes is the train CLI's default.
-# - The RLAD terms are RLADSAC's defaults, the recommended setting: one rule for every dataset that reads only the
-#   data (sb3_rlad.rlad.setting; docs: the RLAD page). The paper's weights-only form: --algo rlad_sac_paper.
-# - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
-#   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
-# Every entry differs from 'default' only in its dataset (and Pendulum in its budget and learning rate).
+# rlad_sac: RLADSAC, for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: RLADSAC's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - 1M steps, batch 256, Adam 3e-4, gamma 0.99, tau 0.005, 256x256 MLPs: CORL's D4RL protocol (the RLAD paper's).
+# - RLAD terms: RLADSAC's defaults, the recommended setting (sb3_rlad.rlad.setting; docs: the RLAD page).
+# - The RLAD paper's weights-only form: --algo rlad_sac_paper.
+# - Pendulum entry: RL Zoo's Pendulum-v1 SAC values (hyperparams/sac.yml): 20000 steps, learning rate 1e-3.
+# One setting for every dataset: an entry differs from 'default' only in its dataset.
 
 default: &rlad-sac-defaults
-  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
-  # environment step from the first step; the penalties keep their strength, on every row of a batch
+  # --finetune-steps N: half of each batch from the dataset (RLPD's), one update per step, penalties kept
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1, penalty_decay_steps=0)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'

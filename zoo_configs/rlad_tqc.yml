@@ -1,20 +1,15 @@
-# Hyperparameters of rlad_tqc for python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format:
-# one entry per dataset id, 'default' for the others; an entry is used whole, shared values are YAML anchors).
-# Besides the constructor arguments of RLADTQC: n_timesteps (gradient steps), dataset (Minari id(s) to load
-# when they differ from the key; several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - D4RL protocol as run by CORL (Tarasov et al. 2022) and the paper's MuJoCo/Adroit tables: 1M gradient
-#   steps, batch 256, Adam learning rate 3e-4, gamma 0.99, tau 0.005, 256x256 MLPs; evaluation every
-#   5,000 steps over 10 episodes is the train CLI's default.
-# - TQC-specific values (25 quantiles x 2 critics, 2 dropped per net) are sb3-contrib's defaults (the TQC paper's).
-# - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
-#   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
-# One setting for every dataset (no per-dataset search): an entry differs from 'default' only in its dataset.
+# rlad_tqc: RLADTQC, for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: RLADTQC's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - 1M steps, batch 256, Adam 3e-4, gamma 0.99, tau 0.005, 256x256 MLPs: CORL's D4RL protocol (the RLAD paper's).
+# - The TQC values left out (25 quantiles x 2 critics, 2 dropped per net): sb3-contrib's, the TQC paper's.
+# - RLAD terms: RLADTQC's defaults, the recommended setting (sb3_rlad.rlad.setting; docs: the RLAD page).
+# - Pendulum entry: RL Zoo's Pendulum-v1 SAC values (hyperparams/sac.yml): 20000 steps, learning rate 1e-3.
+# One setting for every dataset: an entry differs from 'default' only in its dataset.
 
 default: &rlad-tqc-defaults
-  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
-  # environment step from the first step; the penalties keep their strength
+  # --finetune-steps N: half of each batch from the dataset (RLPD's), one update per step, penalties kept
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1, penalty_decay_steps=0)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
@@ -23,7 +18,7 @@ default: &rlad-tqc-defaults
   gamma: 0.99
   tau: 0.005
   policy_kwargs: "dict(net_arch=[256, 256])"
-  # The RLAD terms: the class's defaults, the recommended setting (one rule for every dataset; docs: the RLAD page)
+  # The RLAD terms: the class's defaults, the recommended setting (sb3_rlad.rlad.setting)
 
 # === The paper's 9 D4RL MuJoCo tasks, as local D4RL-protocol datasets (python -m sb3_rlad.datasets) ===
 # medium-expert is D4RL's concatenation of medium and expert, so it is loaded as the two datasets.

@@ -1,20 +1,14 @@
-# Hyperparameters of td3 for python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format:
-# one entry per dataset id, 'default' for the others; an entry is used whole, shared values are YAML anchors).
-# Besides the constructor arguments of OfflineTD3: n_timesteps (gradient steps), dataset (Minari id(s) to load
-# when they differ from the key; several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - D4RL protocol as run by CORL (Tarasov et al. 2022) and the paper's MuJoCo/Adroit tables: 1M gradient
-#   steps, batch 256, Adam learning rate 3e-4, gamma 0.99, tau 0.005, 256x256 MLPs; evaluation every
-#   5,000 steps over 10 episodes is the train CLI's default.
-# - Plain TD3 trained offline, policy_delay 2, target_policy_noise 0.2, target_noise_clip 0.5 (TD3's).
-# - Pendulum (the embedded random-policy dataset): RL Zoo's tuned Pendulum-v1 values for SAC
-#   (hyperparams/sac.yml: n_timesteps 20000, learning_rate 1e-3).
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset.
+# td3: OfflineTD3 (plain TD3 trained offline), for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: OfflineTD3's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - 1M steps, batch 256, Adam 3e-4, gamma 0.99, tau 0.005, 256x256 MLPs: CORL's D4RL protocol (the RLAD paper's).
+# - The values left out (policy_delay 2, target noise 0.2 clipped at 0.5): TD3's defaults.
+# - Pendulum entry: RL Zoo's Pendulum-v1 SAC values (hyperparams/sac.yml): 20000 steps, learning rate 1e-3.
+# No per-dataset search: an entry differs from 'default' only in its dataset.
 
 default: &td3-defaults
-  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
-  # environment step from the first step
+  # --finetune-steps N: half of each batch from the dataset (RLPD's symmetric sampling), one update per step
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'

@@ -1,20 +1,15 @@
-# Hyperparameters of td3_bc (TD3BC) for python -m sb3_rlad.train / sb3_rlad.benchmark (RL Zoo's format:
-# one entry per dataset id, 'default' for the others; an entry is used whole, shared values are YAML anchors).
-# Besides the constructor arguments of TD3BC: n_timesteps (gradient steps), dataset (Minari id(s) to load
-# when they differ from the key; several are concatenated) and dataset_kwargs (OfflineReplayBuffer transforms).
-#
-# Where the values come from:
-# - TD3+BC (Fujimoto & Gu 2021, arXiv:2106.06860, Table 3 and github.com/sfujim/TD3_BC): alpha 2.5,
-#   1M gradient steps, batch 256, Adam learning rate 3e-4 (actor and critic), gamma 0.99, tau 0.005,
-#   256x256 MLPs, policy_delay 2, target_policy_noise 0.2, target_noise_clip 0.5, and observations
-#   normalized with the dataset's mean and std (eps 1e-3): dataset_kwargs normalize_observations.
-# - Pendulum (the embedded random-policy dataset): 20000 steps and learning rate 1e-3 as td3.yml's entry
-#   (RL Zoo's tuned Pendulum-v1 values for SAC).
-# Untuned: no per-dataset search was run; an entry differs from 'default' only in its dataset.
+# td3_bc: TD3BC, for python -m sb3_rlad.train / benchmark.
+# Format: RL Zoo's, one entry per dataset id and 'default' for the others; an entry is used whole.
+# Keys: TD3BC's arguments, n_timesteps (gradient steps), dataset (Minari ids), dataset_kwargs (buffer transforms).
+# Sources:
+# - TD3+BC (arXiv:2106.06860, Table 3; github.com/sfujim/TD3_BC): alpha 2.5, 1M steps, batch 256, Adam 3e-4.
+# - Also TD3+BC's: gamma 0.99, tau 0.005, 256x256 MLPs, policy_delay 2, target noise 0.2 clipped at 0.5.
+# - Also TD3+BC's: observations standardized with the dataset's mean and std (normalize_observations).
+# - Pendulum entry: 20000 steps and learning rate 1e-3, as td3.yml's (RL Zoo's Pendulum-v1 SAC).
+# No per-dataset search: an entry differs from 'default' only in its dataset.
 
 default: &td3bc-defaults
-  # Online fine-tuning (--finetune-steps N): batches half dataset, half new transitions, one update per
-  # environment step from the first step
+  # --finetune-steps N: half of each batch from the dataset (RLPD's symmetric sampling), one update per step
   finetune_kwargs: "dict(offline_fraction=0.5, learning_starts=0, train_freq=1, gradient_steps=1)"
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
