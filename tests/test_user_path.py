@@ -182,7 +182,12 @@ SMALL_BUDGETS = {
     "sb3_rlad.train": "-n 60 --eval-episodes 2 --verbose 0",
     "sb3_rlad.evaluate": "-n 2",
     "sb3_rlad.benchmark": "-n 60 --seeds 0 --eval-episodes 2",
+    "sb3_rlad.analysis": "--n-steps 20",
+    "sb3_rlad.plot": "",
+    "sb3_rlad.export": "",
 }
+# Flags whose value the small budget replaces
+BUDGET_FLAGS = r"(-n \d+|--seeds \S+|--n-trials \d+)"
 
 
 def readme_commands() -> list[str]:
@@ -197,14 +202,12 @@ def test_the_readme_commands_run_in_order_on_a_fresh_install(tmp_path: Path, mon
     monkeypatch.chdir(tmp_path)
     commands = readme_commands()
     modules = [shlex.split(command)[2] for command in commands]
-    assert modules == ["sb3_rlad", "sb3_rlad.train", "sb3_rlad.evaluate", "sb3_rlad.benchmark"]
+    assert modules == ["sb3_rlad", "sb3_rlad.train", "sb3_rlad.evaluate", "sb3_rlad.benchmark", "sb3_rlad.analysis",
+                       "sb3_rlad.train", "sb3_rlad.plot", "sb3_rlad.export"]  # fmt: skip
     for command, module in zip(commands[1:], modules[1:], strict=True):
-        argv = re.sub(r"(-n \d+|--seeds \S+)", "", command).split()[3:] + SMALL_BUDGETS[module].split()
-        if module != "sb3_rlad.evaluate":
-            argv += [
-                "--verbose" if module == "sb3_rlad.train" else "--eval-episodes",
-                "0" if module == "sb3_rlad.train" else "2",
-            ]
+        argv = re.sub(BUDGET_FLAGS, "", command).split()[3:] + SMALL_BUDGETS[module].split()
+        if "--optimize" in argv:
+            argv += ["--n-trials", "2", "--eval-freq", "30"]
         monkeypatch.setattr(sys, "argv", [module, *argv])
         try:
             runpy.run_module(module, run_name="__main__")
@@ -212,9 +215,10 @@ def test_the_readme_commands_run_in_order_on_a_fresh_install(tmp_path: Path, mon
             assert exit_status.code in (None, 0), command
     # The benchmark's runs end with an evaluation of their final model although --eval-freq exceeds -n
     for algo in ("rlad_sac", "sac"):
-        (run,) = (tmp_path / "logs" / algo).glob("sb3-rlad-pendulum-random-v0_*")
+        run = tmp_path / "logs" / algo / "sb3-rlad-pendulum-random-v0_1"
         assert list(np.load(run / "evaluations.npz")["timesteps"]) == [60]
     assert (tmp_path / "logs" / "benchmark" / "summary.md").is_file()
+    assert (tmp_path / "fqe.csv").is_file() and (tmp_path / "curves.png").is_file() and (tmp_path / "policy.onnx").is_file()
 
 
 def test_the_plain_constructor_trains_as_the_explicit_setting_on_a_buffer_standardized_at_loading() -> None:
