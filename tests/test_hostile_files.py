@@ -384,6 +384,17 @@ def test_the_cli_refuses_a_minari_episode_without_rewards_in_one_line(
     assert message.endswith(f"error: {PENDULUM_DATASET_ID} episode 0 has no 'rewards' in {data_file}\n")
 
 
+def test_the_cli_refuses_a_minari_episode_of_actions_outside_its_space_in_one_line(
+    pendulum_files: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    data_file, _ = pendulum_files
+    with h5py.File(data_file, "r+") as file:
+        file["episode_0/actions"][3, 0] = 7.5  # Pendulum's torque lies in [-2, 2]
+    argv = ["--algo", "sac", "--env", PENDULUM_DATASET_ID, "-n", "2", "-f", str(tmp_path), "--verbose", "0"]
+    message = test_hardening.refusal(train.main, argv, capsys)
+    assert "1 actions lie outside [-2, 2], the first at row 3, column 0: 7.5" in message
+
+
 def _rezipped(path: Path, change: dict[str, bytes | None]) -> None:
     """Rewrite the zip with entries replaced (None: removed)."""
     with zipfile.ZipFile(path) as archive:

@@ -7,6 +7,7 @@ from typing import Any, Literal, TypedDict
 import numpy as np
 from gymnasium import spaces
 
+from sb3_rlad.common.files import FileContentError
 from sb3_rlad.common.validation import is_finite_number
 
 
@@ -194,7 +195,7 @@ def scale_actions(actions: np.ndarray, action_space: spaces.Box, dataset_name: s
             if scaled
             else "are they another space's actions, or unclipped ones?"
         )
-        raise ValueError(
+        raise FileContentError(
             f"Dataset {dataset_name}: {int(outside.sum())} actions lie outside [{low[column]:g}, {high[column]:g}], the "
             f"first at row {row}, column {column}: {actions[row, column]:g}; {cause}"
         )

@@ -17,6 +17,7 @@ import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from sb3_rlad.common.callbacks import read_evaluations
 from sb3_rlad.common.files import atomic_path
 
 AVERAGE = "average"
@@ -31,8 +32,8 @@ def learning_curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
     :param folder: A finished run folder
     :return: Gradient steps of the evaluations and their mean normalized scores
     """
-    with np.load(folder / "evaluations.npz") as evaluations:
-        return evaluations["timesteps"], evaluations["normalized_scores"].mean(axis=1)
+    evaluations = read_evaluations(folder / "evaluations.npz")
+    return evaluations["timesteps"], evaluations["normalized_scores"].mean(axis=1)
 
 
 def read_progress(folder: Path) -> pd.DataFrame:
