@@ -47,7 +47,7 @@ def test_trials_are_run_folders_and_the_best_is_a_zoo_entry(
         config = load_yaml(Path(trial.user_attrs["run_folder"]) / "config.yml")
         assert {key: config[key] for key in trial.params} == trial.params
         assert set(trial.params) == set(search.search_space("td3_bc"))
-    best_trial = max(trials, key=lambda trial: trial.value)
+    best_trial = study(logs).best_trial
     assert best == Path(best_trial.user_attrs["run_folder"])
     printed = yaml.safe_load(capsys.readouterr().out.split("# Best of 3 trials", 1)[1].split("\n", 1)[1])
     assert printed == {PENDULUM_DATASET_ID: {**TINY, **best_trial.params}}
@@ -73,7 +73,8 @@ def test_a_killed_trial_is_tried_again_with_its_values(conf: Path, tmp_path: Pat
 
 class FakeTrial:
     def __init__(self, prune: bool):
-        self.prune, self.reports = prune, []
+        self.prune = prune
+        self.reports: list[tuple[float, int]] = []
 
     def report(self, value: float, step: int) -> None:
         self.reports.append((value, step))
@@ -84,12 +85,13 @@ class FakeTrial:
 
 @pytest.mark.parametrize("prune", [False, True])
 def test_each_evaluation_is_reported_and_a_pruned_trial_stops(prune: bool) -> None:
-    callback = search.TrialPruningCallback(FakeTrial(prune))  # type: ignore[arg-type]
+    trial = FakeTrial(prune)
+    callback = search.TrialPruningCallback(trial)  # type: ignore[arg-type]
     parent: Any = EvalCallback.__new__(EvalCallback)
     parent.last_mean_reward, parent.num_timesteps = -500.0, 300
     callback.parent = parent
     assert callback._on_step() is not prune and callback.pruned is prune
-    assert callback.trial.reports == [(-500.0, 300)]
+    assert trial.reports == [(-500.0, 300)]
 
 
 @pytest.mark.parametrize(

@@ -76,7 +76,7 @@ def suggest(trial: optuna.Trial, space: dict[str, dict[str, Any]]) -> dict[str, 
     return values
 
 
-def storage(url: str | None) -> optuna.storages.BaseStorage | None:
+def storage(url: str | None) -> optuna.storages.RDBStorage | None:
     """
     :param url: ``--storage``: ``sqlite:///PATH``, a file path (an SQLite file there), or None (in memory)
     :return: The storage, whose heartbeat retries a trial once when its process died
