@@ -19,7 +19,9 @@ def fake_run(log_folder: Path, algo: str, run_id: int, seed: int, ent_coef: bool
     folder = log_folder / algo / f"{run_slug(DATASET)}_{run_id}"
     folder.mkdir(parents=True)
     steps = np.array([100, 200, 300])
-    np.savez(folder / "evaluations.npz", timesteps=steps, normalized_scores=np.full((3, 2), 10.0 * seed))
+    scores = np.full((3, 2), 10.0 * seed)
+    np.savez(folder / "evaluations.npz", timesteps=steps, results=scores, ep_lengths=np.full((3, 2), 200),
+             normalized_scores=scores)  # fmt: skip
     progress = {"time/total_timesteps": steps, "train/mean_q": steps / 10 + seed}
     if ent_coef:
         progress["train/ent_coef"] = np.full(3, 0.05)
