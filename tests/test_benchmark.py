@@ -83,7 +83,7 @@ def hand_summary(logs: Path) -> dict[tuple[str, str, str], tuple[float, float]]:
     """(algo, dataset, metric) -> (mean, std over seeds), straight from the runs' evaluations.npz."""
     expected = {}
     per_seed: dict[str, dict[str, list[float]]] = {}
-    for algo in ("rlad_sac", "sac"):
+    for algo in sorted(path.name for path in logs.iterdir() if path.name != "benchmark"):
         folders = list_runs(logs / algo, SLUG)
         assert len(folders) == 2
         curves = [np.load(folder / "evaluations.npz")["normalized_scores"].mean(axis=1) for folder in folders]
@@ -99,7 +99,7 @@ def assert_summary_equals_hand_computation(
 ) -> dict[tuple[str, str, str], tuple[float, float]]:
     """:return: The hand computation of the runs in ``logs``, after checking ``summary`` against it"""
     expected = hand_summary(logs)
-    assert len(summary) == len(expected) == 8
+    assert len(summary) == len(expected) == 4 * summary["algo"].nunique()
     for row in summary.itertuples():
         mean, std = expected[(row.algo, row.dataset, row.metric)]
         assert row.mean == pytest.approx(mean) and row.std == pytest.approx(std) and row.n_seeds == 2
@@ -203,15 +203,16 @@ def test_ray_benchmark_table_equals_a_hand_computation(
 
     monkeypatch.setattr(Display, "show", recording_show)  # the driver's display gets the Ray tasks' live events
     logs = tmp_path / "logs"
-    summary = benchmark.main(bench_args(confs, logs, "--backend", "ray"))  # a local Ray of 2 CPUs (--max-workers 2)
-    assert "4 runs: 0 already finished, 4 to do on the ray backend" in capsys.readouterr().out
+    # Two runs on a local Ray of 2 CPUs (--max-workers 2), the local backend's grid less its RLAD algorithm
+    summary = benchmark.main([*bench_args(confs, logs, "--backend", "ray"), "--algos", "sac"])
+    assert "2 runs: 0 already finished, 2 to do on the ray backend" in capsys.readouterr().out
     assert_summary_equals_hand_computation(summary, logs)
     output = logs / "benchmark"
     pd.testing.assert_frame_equal(pd.read_csv(output / "summary.csv"), summary, check_dtype=False)
-    assert sorted(pd.read_csv(output / "runs.csv")["seed"]) == [0, 0, 1, 1]
-    assert len(list((output / "logs").glob("*.log"))) == 4
+    assert sorted(pd.read_csv(output / "runs.csv")["seed"]) == [0, 1]
+    assert len(list((output / "logs").glob("*.log"))) == 2
     evaluations = {(event.job.algo, event.job.seed, event.step) for event in shown if isinstance(event, Evaluated)}
-    assert evaluations == {(algo, seed, step) for algo in ("rlad_sac", "sac") for seed in (0, 1) for step in (100, 200)}
+    assert evaluations == {("sac", seed, step) for seed in (0, 1) for step in (100, 200)}
     assert not ray.is_initialized()
     _, alive = psutil.wait_procs(psutil.Process().children(recursive=True), timeout=10)
     assert alive == []  # the local Ray stopped, with all its workers
