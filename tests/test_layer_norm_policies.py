@@ -8,19 +8,21 @@ import pytest
 from stable_baselines3.common.policies import ContinuousCritic
 from torch import nn
 
-from sb3_rlad import RLADSAC, RLADTD3, OfflineSAC, OfflineTD3
+from sb3_rlad import RLADSAC, RLADTD3, OfflineSAC, OfflineTD3, ReBRAC
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.policies import LayerNormCritic
 
 from helpers import Bandit, bandit_dataset, small_net
 
-HOSTS = [OfflineSAC, OfflineTD3, RLADSAC, RLADTD3]
+# Each host with its policy name of LayerNorm critics (ReBRAC's MlpPolicy has them)
+HOSTS = [(OfflineSAC, "LayerNormMlpPolicy"), (OfflineTD3, "LayerNormMlpPolicy"), (RLADSAC, "LayerNormMlpPolicy"),
+         (RLADTD3, "LayerNormMlpPolicy"), (ReBRAC, "MlpPolicy")]  # fmt: skip
 QUICK: dict[str, Any] = {"batch_size": 64, "seed": 0, "device": "cpu"}
 
 
-@pytest.mark.parametrize("algorithm", HOSTS, ids=lambda algorithm: algorithm.__name__)
-def test_layer_norm_critics_train_save_and_load(algorithm: type[OfflineAlgorithm], tmp_path: Path) -> None:
-    model = algorithm("LayerNormMlpPolicy", Bandit(), dataset=bandit_dataset(noise=0.3, n=300), policy_kwargs=small_net(),
+@pytest.mark.parametrize(("algorithm", "policy"), HOSTS, ids=[algorithm.__name__ for algorithm, _ in HOSTS])
+def test_layer_norm_critics_train_save_and_load(algorithm: type[OfflineAlgorithm], policy: str, tmp_path: Path) -> None:
+    model = algorithm(policy, Bandit(), dataset=bandit_dataset(noise=0.3, n=300), policy_kwargs=small_net(),
                       **QUICK)  # fmt: skip
     assert isinstance(model.critic, LayerNormCritic) and isinstance(model.critic_target, LayerNormCritic)
     kinds = [type(layer) for layer in model.critic.q_networks[0].children()]

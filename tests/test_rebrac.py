@@ -1,4 +1,3 @@
-from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
@@ -73,22 +72,6 @@ def test_the_actor_loss_and_the_target_penalty_are_the_papers() -> None:
     data_next_actions = cast(SamplesWithNextActions, batch).next_actions
     penalty = 0.7 * ((next_actions - data_next_actions) ** 2).sum(dim=1, keepdim=True)
     assert th.allclose(model._next_value(batch, next_actions), plain - penalty)
-
-
-def test_the_critic_normalizes_each_hidden_layer_after_its_activation(tmp_path: Path) -> None:
-    model = make(bandit_dataset(noise=0.3, n=500), policy_kwargs=small_net(critic_layer_norm=True))
-    assert isinstance(model.critic, LayerNormCritic) and isinstance(model.critic_target, LayerNormCritic)
-    kinds = [type(layer) for layer in model.critic.q_networks[0].children()]
-    assert kinds == [nn.Linear, nn.ReLU, nn.LayerNorm, nn.Linear, nn.ReLU, nn.LayerNorm, nn.Linear]
-    assert not any(isinstance(layer, nn.LayerNorm) for layer in model.actor.modules())
-    model.learn(20)
-    model.save(tmp_path / "rebrac")
-    loaded = ReBRAC.load(tmp_path / "rebrac", device="cpu")
-    assert isinstance(loaded.critic, LayerNormCritic)
-    observations = np.random.default_rng(0).uniform(-1, 1, (16, 2)).astype(np.float32)
-    np.testing.assert_array_equal(
-        loaded.predict(observations, deterministic=True)[0], model.predict(observations, deterministic=True)[0]
-    )
 
 
 def test_the_defaults_are_the_recipes() -> None:
