@@ -18,7 +18,7 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_rlad.common.names import normalized_dataset_id
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
-from sb3_rlad.common.overrides import ConfigError, error_message, set_num_threads
+from sb3_rlad.common.overrides import ConfigError, add_model_arguments, error_message, set_num_threads
 from sb3_rlad.datasets import PENDULUM_DATASET_ID
 from sb3_rlad.zoo.algos import ALGOS
 from sb3_rlad.zoo.config import dataset_ids, dataset_kwargs, load_yaml
@@ -103,13 +103,8 @@ def run_dataset(folder: Path, device: str, trusted: bool) -> OfflineReplayBuffer
 def make_parser() -> argparse.ArgumentParser:
     """:return: The parser of ``python -m sb3_rlad.evaluate``"""
     parser = argparse.ArgumentParser(prog="python -m sb3_rlad.evaluate", description=__doc__)
-    parser.add_argument("-f", "--folder", default="logs", help="Log folder")
-    parser.add_argument("--algo", default="rlad_sac", choices=list(ALGOS), help="Offline algorithm")
-    parser.add_argument("--env", default=PENDULUM_DATASET_ID, help="Dataset id the run was trained on")
-    parser.add_argument("--exp-id", type=int, default=0, help="Run id (default: 0, the latest finished run)")
+    add_model_arguments(parser, "Load", ALGOS, PENDULUM_DATASET_ID)
     parser.add_argument("-n", "--n-episodes", type=int, default=10, help="Evaluation episodes (default 10)")
-    parser.add_argument("--load-best", action="store_true", help="Load the best model instead of the final one")
-    parser.add_argument("--load-checkpoint", type=int, help="Load the checkpoint of this gradient step")
     parser.add_argument("--stochastic", action="store_true", help="Use stochastic actions (default: deterministic)")
     parser.add_argument("--seed", type=int, default=0, help="Seed of the evaluation env")
     parser.add_argument("--device", default="auto", help="PyTorch device")

@@ -5,7 +5,7 @@
 
 import argparse
 import ast
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 
@@ -102,6 +102,23 @@ class StoreDict(argparse.Action):
             setattr(namespace, self.dest, parse_pairs(values))
         except ConfigError as error:
             parser.error(f"{option_string} {error}")
+
+
+def add_model_arguments(parser: argparse.ArgumentParser, verb: str, algos: Iterable[str], default_env: str) -> None:
+    """
+    The flags that name a run folder's model, shared by ``evaluate`` and ``export`` (rl_zoo3 enjoy's names).
+
+    :param parser: The command line's parser
+    :param verb: What the command does with the model (``"Load"``, ``"Export"``), for the help texts
+    :param algos: The ``--algo`` names
+    :param default_env: The default ``--env``
+    """
+    parser.add_argument("-f", "--folder", default="logs", help="Log folder")
+    parser.add_argument("--algo", default="rlad_sac", choices=list(algos), help="Offline algorithm")
+    parser.add_argument("--env", default=default_env, help="Dataset id the run was trained on")
+    parser.add_argument("--exp-id", type=int, default=0, help="Run id (default: 0, the latest finished run)")
+    parser.add_argument("--load-best", action="store_true", help=f"{verb} the best model instead of the final one")
+    parser.add_argument("--load-checkpoint", type=int, help=f"{verb} the checkpoint of this gradient step")
 
 
 def set_num_threads(count: int) -> None:

@@ -12,18 +12,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from sb3_rlad.common.names import ALGORITHM_CLASSES, PENDULUM_DATASET_ID, normalized_dataset_id
+from sb3_rlad.common.overrides import add_model_arguments
 from sb3_rlad.export.formats import FORMATS, check_format
 
 
 def make_parser() -> argparse.ArgumentParser:
     """:return: The parser of ``python -m sb3_rlad.export``"""
     parser = argparse.ArgumentParser(prog="python -m sb3_rlad.export", description=__doc__)
-    parser.add_argument("-f", "--folder", default="logs", help="Log folder")
-    parser.add_argument("--algo", default="rlad_sac", choices=list(ALGORITHM_CLASSES), help="Offline algorithm")
-    parser.add_argument("--env", default=PENDULUM_DATASET_ID, help="Dataset id the run was trained on")
-    parser.add_argument("--exp-id", type=int, default=0, help="Run id (default: 0, the latest finished run)")
-    parser.add_argument("--load-best", action="store_true", help="Export the best model instead of the final one")
-    parser.add_argument("--load-checkpoint", type=int, help="Export the checkpoint of this gradient step")
+    add_model_arguments(parser, "Export", ALGORITHM_CLASSES, PENDULUM_DATASET_ID)
     parser.add_argument(
         "--format", default="onnx", metavar="{" + ",".join(FORMATS) + "}", help="Format of the graph (default: onnx)"
     )
