@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from sb3_rlad.common.offline_buffer import DatasetStatistics, DatasetTransforms, OfflineReplayBuffer
     from sb3_rlad.common.reference_scores import ReferenceScores
     from sb3_rlad.cql import CQL
+    from sb3_rlad.crossq import OfflineCrossQ
     from sb3_rlad.export import export_policy
     from sb3_rlad.iql import IQL
     from sb3_rlad.rebrac import ReBRAC
@@ -25,6 +26,7 @@ if TYPE_CHECKING:
     from sb3_rlad.sac import OfflineSAC
     from sb3_rlad.td3 import OfflineTD3
     from sb3_rlad.td3_bc import TD3BC
+    from sb3_rlad.tqc import OfflineTQC
 
 # Where each public name lives
 _EXPORTS = {
@@ -44,8 +46,10 @@ _EXPORTS = {
     "RLADSAC": "sb3_rlad.rlad_sac",
     "RLADTD3": "sb3_rlad.rlad_td3",
     "RLADTQC": "sb3_rlad.rlad_tqc",
+    "OfflineCrossQ": "sb3_rlad.crossq",
     "OfflineSAC": "sb3_rlad.sac",
     "OfflineTD3": "sb3_rlad.td3",
+    "OfflineTQC": "sb3_rlad.tqc",
     "TD3BC": "sb3_rlad.td3_bc",
     "ReBRAC": "sb3_rlad.rebrac",
 }
@@ -69,9 +73,11 @@ __all__ = [
     "DatasetStatistics",
     "DatasetTransforms",
     "GaussianBC",
+    "OfflineCrossQ",
     "OfflineReplayBuffer",
     "OfflineSAC",
     "OfflineTD3",
+    "OfflineTQC",
     "RLADCrossQ",
     "ReBRAC",
     "ReferenceScores",

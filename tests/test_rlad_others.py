@@ -1,4 +1,4 @@
-"""RLADTD3, RLADTQC and RLADCrossQ: the RLAD weighting on the train loops of SB3's TD3 and sb3-contrib's TQC and CrossQ."""
+"""RLADTD3, RLADTQC and RLADCrossQ on their plain hosts: the RLAD weighting on SB3's TD3 and sb3-contrib's TQC and CrossQ."""
 
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -11,8 +11,8 @@ from stable_baselines3 import TD3
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-from sb3_rlad import RLADTD3, RLADTQC, OfflineReplayBuffer, RLADCrossQ
-from sb3_rlad.common.offline import DivergenceError
+from sb3_rlad import RLADTD3, RLADTQC, OfflineCrossQ, OfflineReplayBuffer, OfflineTD3, OfflineTQC, RLADCrossQ
+from sb3_rlad.common.offline import DivergenceError, OfflineAlgorithm
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.rlad import RLADMixin
@@ -24,14 +24,15 @@ N_STEPS = 12  # several delayed actor updates of TD3 (every 2) and CrossQ (every
 
 class Algorithm(NamedTuple):
     rlad: type[RLADMixin]
+    offline: type[OfflineAlgorithm]
     host: type[OffPolicyAlgorithm]
     kwargs: dict[str, Any]
 
 
 ALGORITHMS = {
-    "td3": Algorithm(RLADTD3, TD3, {}),
-    "tqc": Algorithm(RLADTQC, TQC, {"target_update_interval": 2}),
-    "crossq": Algorithm(RLADCrossQ, CrossQ, {}),
+    "td3": Algorithm(RLADTD3, OfflineTD3, TD3, {}),
+    "tqc": Algorithm(RLADTQC, OfflineTQC, TQC, {"target_update_interval": 2}),
+    "crossq": Algorithm(RLADCrossQ, OfflineCrossQ, CrossQ, {}),
 }
 NAMES = list(ALGORITHMS)
 
@@ -77,6 +78,20 @@ def host_trained(name: str, buffer: OfflineReplayBuffer, n_steps: int) -> OffPol
 def state(model: OffPolicyAlgorithm) -> list[th.Tensor]:
     """Every parameter and buffer (batch-renorm statistics included) of the policy and its targets."""
     return [tensor.clone() for tensor in model.policy.state_dict().values()]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_plain_offline_host_is_the_host_exactly(pendulum: OfflineReplayBuffer, name: str) -> None:
+    algorithm = ALGORITHMS[name]
+    assert not issubclass(algorithm.offline, RLADMixin) and issubclass(algorithm.rlad, algorithm.offline)
+    model = algorithm.offline("MlpPolicy", dataset=pendulum, batch_size=64, seed=0, device="cpu",
+                              policy_kwargs=algorithm_net(name), fused_optimizers=False, **algorithm.kwargs)  # fmt: skip
+    model.learn(N_STEPS)
+    assert model._n_updates == N_STEPS
+    for ours, theirs in zip(state(model), state(host_trained(name, pendulum, N_STEPS)), strict=True):
+        th.testing.assert_close(ours, theirs, rtol=0, atol=0)
+    with pytest.raises(TypeError, match="weight_fn"):
+        algorithm.offline("MlpPolicy", dataset=pendulum, device="cpu", weight_fn="none")
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -120,7 +120,7 @@ def test_zoo_configs_cover_the_paper_tasks(algo: str) -> None:
     mujoco = resolve_hyperparams(algo, "mini-d4rl/hopper/medium-expert-v0")
     assert mujoco["n_timesteps"] == 1_000_000
     assert mujoco["dataset"] == ["mini-d4rl/hopper/medium-v0", "mini-d4rl/hopper/expert-v0"]
-    if algo != "rlad_crossq":  # CrossQ keeps its own architecture and learning rate
+    if algo not in ("crossq", "rlad_crossq"):  # CrossQ keeps its own architecture and learning rate
         assert mujoco["learning_rate"] == learning_rate and mujoco["policy_kwargs"]["net_arch"] == net_arch
 
 

@@ -20,6 +20,8 @@ ALGORITHM_CLASSES: dict[str, str] = {
     "rlad_bear": "sb3_rlad.rlad_bear:RLADBEAR",
     "sac": "sb3_rlad.sac:OfflineSAC",
     "td3": "sb3_rlad.td3:OfflineTD3",
+    "tqc": "sb3_rlad.tqc:OfflineTQC",
+    "crossq": "sb3_rlad.crossq:OfflineCrossQ",
     "td3_bc": "sb3_rlad.td3_bc:TD3BC",
     "rebrac": "sb3_rlad.rebrac:ReBRAC",
     "bc": "sb3_rlad.bc:BC",
