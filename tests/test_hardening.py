@@ -28,9 +28,9 @@ from sb3_rlad import OfflineReplayBuffer, evaluate, train
 from sb3_rlad.common.callbacks import OfflineEvalCallback
 from sb3_rlad.common.dataset_loading import MAX_REFERENCE_SCORE
 from sb3_rlad.common.files import write_text
-from sb3_rlad.common.offline import DivergenceError
 from sb3_rlad.common.overrides import ConfigError
 from sb3_rlad.common.reference_scores import ReferenceScores
+from sb3_rlad.common.update_monitor import DivergenceError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import load_detector
 from sb3_rlad.rlad_sac import RLADSAC

@@ -13,7 +13,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.bc import GaussianBC
-from sb3_rlad.common.offline import DivergenceError
+from sb3_rlad.common.update_monitor import DivergenceError
 from sb3_rlad.iql import IQL
 from sb3_rlad.iql.iql import expectile_loss
 

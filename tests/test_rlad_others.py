@@ -12,7 +12,8 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_rlad import RLADTD3, RLADTQC, OfflineCrossQ, OfflineReplayBuffer, OfflineTD3, OfflineTQC, RLADCrossQ
-from sb3_rlad.common.offline import DivergenceError, OfflineAlgorithm
+from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.update_monitor import DivergenceError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD
 from sb3_rlad.rlad import RLADMixin

@@ -12,7 +12,7 @@ from stable_baselines3.common.logger import configure
 
 from sb3_rlad import OfflineReplayBuffer
 from sb3_rlad.common.losses import weighted_mse
-from sb3_rlad.common.offline import DivergenceError
+from sb3_rlad.common.update_monitor import DivergenceError
 from sb3_rlad.datasets import PENDULUM_DATASET_ID, make_pendulum_dataset
 from sb3_rlad.detectors import DeepSVDD, DetectorFileError
 from sb3_rlad.rlad import detector_path

@@ -1,6 +1,5 @@
 """Training SB3 off-policy algorithms from an offline dataset, without environment interaction."""
 
-import inspect
 import os
 import sys
 import time
@@ -13,24 +12,13 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.preprocessing import get_action_dim
-from stable_baselines3.common.type_aliases import (
-    GymEnv,
-    MaybeCallback,
-    ReplayBufferSamples,
-    RolloutReturn,
-    TrainFreq,
-)
-from stable_baselines3.common.utils import check_for_correct_spaces, get_device, update_learning_rate
-from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, ReplayBufferSamples
+from stable_baselines3.common.utils import get_device, update_learning_rate
 
 from sb3_rlad.common.entropy import check_ent_coef
-from sb3_rlad.common.env_util import make_env
 from sb3_rlad.common.fast_step import AdamTensors, CompiledStep, FunctionalAdam, unsupported_reason
 from sb3_rlad.common.files import atomic_path
+from sb3_rlad.common.finetuning import OnlineFineTuning
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
@@ -43,7 +31,8 @@ from sb3_rlad.common.safe_load import (
     safe_custom_objects,
 )
 from sb3_rlad.common.target_update import TargetUpdater
-from sb3_rlad.common.validation import check_sizes, is_finite_number, is_share, is_whole_number
+from sb3_rlad.common.update_monitor import UpdateMonitor
+from sb3_rlad.common.validation import check_sizes, is_finite_number, is_share
 
 DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | ReplayBuffer | Sequence[str | minari.MinariDataset]
 CompileSetting: TypeAlias = bool | Literal["auto"]
@@ -54,12 +43,6 @@ ONLINE_ONLY_KWARGS = ("learning_starts", "train_freq", "gradient_steps", "buffer
 # compile_update="auto" compiles the update for a learn() call of at least this many gradient steps: compiling one
 # graph took 15-47 s without a cache on one CPU thread and saves about 4 ms a step (SAC, batch 256, 256x256)
 COMPILE_MIN_STEPS = 20_000
-# The first bad update of a check that never failed
-NEVER = th.iinfo(th.long).max
-
-
-class DivergenceError(RuntimeError):
-    """Training produced a non-finite loss or Q-values beyond the configured bound."""
 
 
 def as_offline_buffer(dataset: DatasetLike, device: Any = "auto") -> OfflineReplayBuffer:
@@ -76,7 +59,7 @@ def as_offline_buffer(dataset: DatasetLike, device: Any = "auto") -> OfflineRepl
     return OfflineReplayBuffer.from_minari(dataset, device=device)
 
 
-class OfflineAlgorithm(OffPolicyAlgorithm):
+class OfflineAlgorithm(OnlineFineTuning):
     """
     Mixin that trains an SB3 off-policy algorithm purely from an :class:`OfflineReplayBuffer`.
 
@@ -86,11 +69,13 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     per gradient step. The environment only provides the spaces and serves for evaluation: it is
     never stepped during ``learn()``. ``log_interval`` is in gradient steps.
 
-    What every offline algorithm shares lives here: the gradient-step loop (an algorithm implements
-    :meth:`_gradient_step` and logs it with :meth:`record_update`), the statistics logged without a host sync
-    per update, the divergence guard, the soft target updates and the fused optimizers. Two hooks let a layer
-    above act on the pairs the critic bootstraps from and on the actor loss (RLAD's weights and penalties):
-    :meth:`bootstrap_terms` and :meth:`actor_objective`; here they leave the update as the algorithm's own.
+    What every offline algorithm shares lives here: the loop of gradient steps in :meth:`learn` (an algorithm
+    implements :meth:`_gradient_step` and logs it with :meth:`record_update`), the statistics and the divergence
+    guard (:class:`~sb3_rlad.common.update_monitor.UpdateMonitor`), the soft target updates, the fused optimizers
+    and the compiled update; fine-tuning online is :class:`~sb3_rlad.common.finetuning.OnlineFineTuning`'s. Two
+    hooks let a layer above act on the pairs the critic bootstraps from and on the actor loss (RLAD's weights and
+    penalties): :meth:`bootstrap_terms` and :meth:`actor_objective`; here they leave the update as the algorithm's
+    own.
 
     :param policy: The policy model to use (MlpPolicy, ...)
     :param env: The environment (or its id) of the dataset; default: the dataset's own env
@@ -114,10 +99,6 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
 
     # Whether _update(data, noise..., update flags..., optimizers...) can run compiled (compile_update)
     compilable: ClassVar[bool] = False
-    # Why the algorithm cannot continue online with finetune(), or None if it can
-    finetune_blocker: ClassVar[str | None] = None
-    # Standard deviation of the Gaussian exploration noise finetune() adds to a deterministic policy (0: none)
-    exploration_noise_std: ClassVar[float] = 0.0
 
     # Set by the host algorithm's _setup_model() (SAC, TD3, TQC, CrossQ)
     critic: Any
@@ -143,8 +124,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if compile_update is True and not self.compilable:
             raise ValueError(f"{type(self).__name__} has no compiled update: compile_update must be False or 'auto'")
         self.compile_update = compile_update
-        # The num_timesteps at which fine-tuning began (None: the model has only trained offline)
-        self.finetune_start: int | None = None
+        self.finetune_start = None
         self.max_abs_q = max_abs_q
         self.divergence_check_interval = divergence_check_interval
         self.fused_optimizers = fused_optimizers
@@ -154,7 +134,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             raise ValueError(f"{type(self).__name__} trains offline: {', '.join(online_only)} cannot be set")
         buffer = None if dataset is None else as_offline_buffer(dataset, kwargs.get("device", "auto"))
         if buffer is not None:
-            env = _dataset_env(buffer, env)
+            env = buffer.env_for(env)
         elif init_setup_model:
             raise ValueError(f"{type(self).__name__} needs dataset= (an OfflineReplayBuffer or a Minari dataset id)")
         # Set up below, once the dataset is the replay buffer: SB3's _setup_model() only builds one when there is none.
@@ -162,9 +142,9 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]
+            # learn() runs its own loop of gradient steps; finetune() sets SB3's interaction settings
             learning_starts=0,
             train_freq=1,
-            # The gradient step happens in collect_rollouts(), before the callbacks see it.
             gradient_steps=0,
             buffer_size=1,
             **kwargs,
@@ -207,6 +187,11 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             raise ValueError(blocker)
         if self._compiled_update is None:
             self._compiled_update = CompiledStep(self._update, self.device)
+
+    def _compile_for(self, n_updates: int) -> None:
+        """With ``compile_update="auto"``: compile the update for a call of at least :data:`COMPILE_MIN_STEPS` updates."""
+        if self.compile_update == "auto":
+            self._use_compiled_update(n_updates >= COMPILE_MIN_STEPS and self._compile_blocker() is None)
 
     def _update(self, *args: Any) -> tuple[dict[str, th.Tensor], th.Tensor | None]:
         """The algorithm's whole update of one batch, as a function of tensors (compilable algorithms)."""
@@ -352,84 +337,33 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
     # Logging and the divergence guard, without a host sync per update
 
     def _reset_update_statistics(self) -> None:
-        # Sums and counts of the updates' statistics, by the tuple of names an update logs (an update with a delayed
-        # actor loss has its own), each sum one tensor: a step adds to it with one op whatever the number of names
-        self._statistic_sums: dict[tuple[str, ...], th.Tensor] = {}
-        self._statistic_counts: dict[tuple[str, ...], int] = {}
-        # A float32 sum of a few thousand updates drifts in its fifth digit (a fixed ent_coef of 0.05 read 0.050002)
-        self._statistic_dtype = th.float32 if self.device.type == "mps" else th.float64
-        # By an update's checks (its loss names, and whether it has Q-values): the label of each check (each loss is
-        # finite, then the largest |Q| is below max_abs_q), its bound, and the first update that failed it (NEVER: none)
-        self._check_labels: dict[tuple[tuple[str, ...], bool], list[str]] = {}
-        self._check_bounds: dict[tuple[tuple[str, ...], bool], th.Tensor] = {}
-        self._first_bad_updates: dict[tuple[tuple[str, ...], bool], th.Tensor] = {}
+        self._monitor = UpdateMonitor(self.device, self.max_abs_q, type(self).__name__)
         # Statistics of the current update that a layer above adds, by their full logger key ("rlad/weight_mean")
         self._layer_statistics: dict[str, th.Tensor] = {}
 
     def record_update(self, losses: dict[str, th.Tensor], q_values: th.Tensor | None) -> None:
         """
-        Accumulate one update's statistics (logged at the next ``dump_logs()``) and watch for divergence, in a
-        dozen tensor ops and no host sync. Called once per gradient step, after ``_n_updates`` counts it. A loss
-        that only some updates have (a delayed actor update) is averaged over those updates.
+        Accumulate one update's statistics (logged at the next ``dump_logs()``) and watch for divergence
+        (:class:`~sb3_rlad.common.update_monitor.UpdateMonitor`, no host sync). Called once per gradient step, after
+        ``_n_updates`` counts it. A loss that only some updates have (a delayed actor update) is averaged over those.
 
         :param losses: 0-d loss tensors by name (``critic_loss``, ``actor_loss``, ...), logged as ``train/<name>``
         :param q_values: The critic's Q-values of the batch's (s, a), logged as ``train/abs_q_max`` (the batch's
             largest ``|Q|``, which must stay below ``max_abs_q``) and ``train/mean_q``; None for an algorithm
             without a critic (BC)
         """
-        q_statistics = {} if q_values is None else {"abs_q_max": q_values.abs().amax(), "mean_q": q_values.mean()}
-        statistics = {**losses, **q_statistics, **self._layer_statistics}
-        names = tuple(statistics)
-        values = th.stack(tuple(statistics.values())).detach()
-        total = self._statistic_sums.get(names)
-        self._statistic_sums[names] = values.to(self._statistic_dtype) if total is None else total + values
-        self._statistic_counts[names] = self._statistic_counts.get(names, 0) + 1
-        checks = (tuple(losses), q_values is not None)
-        bounds = self._check_bounds.get(checks)
-        if bounds is None:
-            bounds = self._add_checks(checks)
-        # |x| < inf fails for inf and NaN: one comparison checks the losses' finiteness and the Q bound
-        bad = ~(values[: len(bounds)].abs() < bounds)
-        first_bad = th.minimum(self._first_bad_updates[checks], th.where(bad, self._n_updates, NEVER))
-        self._first_bad_updates[checks] = first_bad
+        self._monitor.record(self._n_updates, losses, q_values, self._layer_statistics)
         if self._n_updates % self.divergence_check_interval == 0:
             self.check_divergence()
 
-    def _add_checks(self, checks: tuple[tuple[str, ...], bool]) -> th.Tensor:
-        """:return: The bounds of the checks of an update with these loss names (and Q-values or not), set up"""
-        loss_names, has_q_values = checks
-        self._check_labels[checks] = [f"{name} is not finite" for name in loss_names]
-        if has_q_values:
-            self._check_labels[checks].append(f"a Q-value exceeds max_abs_q={self.max_abs_q:g} in magnitude")
-        bounds = [th.inf] * len(loss_names) + [self.max_abs_q] * has_q_values
-        self._check_bounds[checks] = th.tensor(bounds, device=self.device)
-        self._first_bad_updates[checks] = th.full((len(bounds),), NEVER, dtype=th.long, device=self.device)
-        return self._check_bounds[checks]
-
     def update_statistics(self) -> dict[str, float]:
         """:return: The mean of each statistic over the updates recorded since the last ``dump_logs()`` (one host sync)"""
-        sums: dict[str, float] = {}
-        counts: dict[str, int] = {}
-        for names, total in self._statistic_sums.items():
-            for name, value in zip(names, total.tolist(), strict=True):
-                sums[name] = sums.get(name, 0.0) + value
-                counts[name] = counts.get(name, 0) + self._statistic_counts[names]
-        return {name: total / counts[name] for name, total in sums.items()}
+        return self._monitor.means()
 
     def check_divergence(self) -> None:
-        """Raise a :class:`DivergenceError` naming the update and the quantity if training diverged."""
-        failed = [
-            (update, check, labels)
-            for checks, labels in self._check_labels.items()
-            for check, update in enumerate(self._first_bad_updates[checks].tolist())
-            if update != NEVER
-        ]
-        if failed:
-            update, check, labels = min(failed)  # the first bad update; its first failed check
-            raise DivergenceError(
-                f"{type(self).__name__} diverged at gradient step {update}: {labels[check]}; "
-                "the last saved checkpoint is the last good model"
-            )
+        """Raise a :class:`~sb3_rlad.common.update_monitor.DivergenceError` naming the update and the quantity if
+        training diverged."""
+        self._monitor.check()
 
     def dump_logs(self) -> None:
         """
@@ -439,8 +373,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         """
         for name, mean in self.update_statistics().items():
             self.logger.record(name if "/" in name else f"train/{name}", mean)
-        self._statistic_sums = {}
-        self._statistic_counts = {}
+        self._monitor.clear()
         if isinstance(self.replay_buffer, MixedReplayBuffer):
             super().dump_logs()
             return
@@ -458,12 +391,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
             "_compiled_update",
             "_functional_adams",
             "_adam_tensors",
-            "_statistic_sums",
-            "_statistic_counts",
-            "_statistic_dtype",
-            "_check_labels",
-            "_check_bounds",
-            "_first_bad_updates",
+            "_monitor",
             "_layer_statistics",
         ]
 
@@ -500,37 +428,6 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         for optimizer, learning_rate in own_rates.items():
             update_learning_rate(optimizer, learning_rate)
 
-    def collect_rollouts(
-        self,
-        env: VecEnv,
-        callback: BaseCallback,
-        train_freq: TrainFreq,
-        replay_buffer: Any,
-        action_noise: ActionNoise | None = None,
-        learning_starts: int = 0,
-        log_interval: int | None = None,
-    ) -> RolloutReturn:
-        """
-        Offline stand-in for collecting experience: one gradient step on the dataset, then the callbacks.
-        While fine-tuning (:meth:`finetune`), SB3's own collection of ``train_freq`` env steps, always with the
-        policy (``learning_starts`` only delays the updates, see :meth:`finetune`).
-
-        :return: One "step" done, no episode, and whether the callbacks let training continue
-        """
-        if isinstance(replay_buffer, MixedReplayBuffer):
-            return super().collect_rollouts(env, callback, train_freq, replay_buffer, action_noise, 0, log_interval)
-        callback.on_rollout_start()
-        self.train(gradient_steps=1, batch_size=self.batch_size)
-        self.num_timesteps += 1
-        callback.update_locals(locals())
-        continue_training = callback.on_step()
-        self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
-        self._on_step()
-        if log_interval is not None and self.num_timesteps % log_interval == 0:
-            self.dump_logs()
-        callback.on_rollout_end()
-        return RolloutReturn(1, 0, continue_training)
-
     def learn(
         self: SelfOfflineAlgorithm,
         total_timesteps: int,
@@ -563,153 +460,24 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
                 f"This {type(self).__name__} is being fine-tuned: continue with finetune(), or call set_dataset() to "
                 "train offline again (its online transitions are then dropped)"
             )
-        # The gradient step is collect_rollouts()'s: SB3's loop must add none (fine-tuning sets its own settings)
-        self.learning_starts, self.gradient_steps, self.train_freq = 0, 0, (1, "step")
-        self._convert_train_freq()
-        if self.compile_update == "auto":
-            self._use_compiled_update(total_timesteps >= COMPILE_MIN_STEPS and self._compile_blocker() is None)
-        super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
-        self.check_divergence()
-        return self
-
-    def finetune(
-        self: SelfOfflineAlgorithm,
-        total_timesteps: int,
-        env: GymEnv | str | None = None,
-        callback: MaybeCallback = None,
-        *,
-        offline_fraction: float = 0.5,
-        buffer_size: int = 1_000_000,
-        learning_starts: int = 0,
-        train_freq: int = 1,
-        gradient_steps: int = 1,
-        action_noise: ActionNoise | None = None,
-        log_interval: int = 4,
-        tb_log_name: str = "finetune",
-        progress_bar: bool = False,
-    ) -> SelfOfflineAlgorithm:
-        """
-        Continue training online: SB3's off-policy loop on ``env``, each batch drawn from the dataset and the
-        agent's own transitions (:class:`~sb3_rlad.common.mixed_buffer.MixedReplayBuffer`).
-
-        ``total_timesteps`` counts environment steps, as SB3 does online; ``num_timesteps`` goes on from the offline
-        phase's count (``finetune_start`` records where fine-tuning began), so callbacks, the logger and
-        :class:`~sb3_rlad.common.callbacks.OfflineEvalCallback` continue their curves. The algorithm's update is the
-        same as offline (its loss, the RLAD terms of an RLAD model). A second call continues the fine-tuning (its
-        buffer settings are those of the first call); after :meth:`load`, :meth:`load_replay_buffer` restores the
-        online transitions.
-
-        :param total_timesteps: Environment steps to take (a multiple of ``train_freq * n_envs``)
-        :param env: Environment to collect in; default: the model's (the dataset's env, with its transforms)
-        :param callback: Callback(s) called at every environment step
-        :param offline_fraction: Share of each batch drawn from the dataset (0.5: symmetric sampling; 0: online only)
-        :param buffer_size: Capacity of the online part of the replay buffer
-        :param learning_starts: Environment steps collected with the pretrained policy before the first update
-        :param train_freq: Environment steps between two training phases
-        :param gradient_steps: Gradient steps of each training phase
-        :param action_noise: Exploration noise; default: the model's, else for a deterministic policy (TD3 family)
-            Gaussian noise of std :attr:`exploration_noise_std` (0.1, TD3's), else none
-        :param log_interval: Episodes between two dumps of the logger, as in SB3
-        :param tb_log_name: Name of the run for TensorBoard logging
-        :param progress_bar: Display a progress bar using tqdm and rich
-        :return: The fine-tuned model
-        """
-        self.check_finetune_arguments(
-            total_timesteps,
-            self._collecting_envs(env),
-            offline_fraction=offline_fraction,
-            buffer_size=buffer_size,
-            learning_starts=learning_starts,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
+        self._compile_for(total_timesteps)
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
-        if env is not None:
-            self._set_collection_env(_dataset_env(self.dataset, env) if isinstance(env, str) else env)
-        if not isinstance(self.replay_buffer, MixedReplayBuffer):
-            self.replay_buffer = MixedReplayBuffer(self.dataset, buffer_size, offline_fraction, self.n_envs)
-        if self.finetune_start is None:
-            self.finetune_start = self.num_timesteps
-            self.learning_starts = self.num_timesteps + learning_starts
-        self.train_freq, self.gradient_steps = (train_freq, "step"), gradient_steps
-        self._convert_train_freq()
-        if action_noise is not None:
-            self.action_noise = action_noise
-        elif self.action_noise is None and self.exploration_noise_std > 0:
-            n_actions = get_action_dim(self.action_space)
-            self.action_noise = NormalActionNoise(np.zeros(n_actions), np.full(n_actions, self.exploration_noise_std))
-        if self.compile_update == "auto":
-            n_updates = total_timesteps // (train_freq * self.n_envs) * gradient_steps
-            self._use_compiled_update(n_updates >= COMPILE_MIN_STEPS and self._compile_blocker() is None)
-        OffPolicyAlgorithm.learn(self, total_timesteps, callback, log_interval, tb_log_name, False, progress_bar)
+        callback.on_training_start(locals(), globals())
+        while self.num_timesteps < total_timesteps:
+            self.train(gradient_steps=1, batch_size=self.batch_size)
+            self.num_timesteps += 1
+            callback.update_locals(locals())
+            continue_training = callback.on_step()
+            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
+            if log_interval is not None and self.num_timesteps % log_interval == 0:
+                self.dump_logs()
+            if not continue_training:
+                break
+        callback.on_training_end()
         self.check_divergence()
         return self
-
-    def _set_collection_env(self, env: GymEnv) -> None:
-        """SB3's ``set_env()``, but any number of envs: the offline phase's one env says nothing of how many collect."""
-        vec_env = self._wrap_env(env, self.verbose)
-        check_for_correct_spaces(vec_env, self.observation_space, self.action_space)
-        self._vec_normalize_env = unwrap_vec_normalize(vec_env)
-        self.n_envs, self.env, self._last_obs = vec_env.num_envs, vec_env, None
-
-    def _collecting_envs(self, env: GymEnv | str | None) -> int:
-        """:return: How many envs :meth:`finetune` collects in with ``env`` (a dataset id or a gym env: one)"""
-        if env is None:
-            return self.n_envs
-        return env.num_envs if isinstance(env, VecEnv) else 1
-
-    @classmethod
-    def check_finetune_arguments(cls, total_timesteps: int, n_envs: int = 1, **kwargs: Any) -> None:
-        """
-        Refuse what :meth:`finetune` would refuse, without a model: a run's fine-tuning settings are checked before
-        its offline phase.
-
-        :param total_timesteps: Environment steps of fine-tuning
-        :param n_envs: Number of envs that will collect
-        :param kwargs: Keyword arguments of :meth:`finetune`; the others take its defaults
-        :raise NotImplementedError: When the algorithm cannot be fine-tuned
-        :raise TypeError: When an argument is not one of :meth:`finetune`'s
-        :raise ValueError: When a value is out of its range
-        """
-        if cls.finetune_blocker is not None:
-            raise NotImplementedError(f"{cls.__name__} cannot be fine-tuned online: {cls.finetune_blocker}")
-        signature = inspect.signature(OfflineAlgorithm.finetune)
-        settings = signature.bind(None, total_timesteps, **kwargs)
-        settings.apply_defaults()
-        given = settings.arguments
-        for name, minimum in (("total_timesteps", 1), ("train_freq", 1), ("gradient_steps", 0), ("learning_starts", 0)):
-            if not is_whole_number(given[name], minimum):
-                raise ValueError(f"finetune(): {name} must be a whole number >= {minimum}, got {given[name]!r}")
-        if total_timesteps % (given["train_freq"] * n_envs):
-            raise ValueError(
-                f"finetune(): total_timesteps ({total_timesteps}) must be a multiple of train_freq * n_envs "
-                f"({given['train_freq']} * {n_envs}), so that exactly that many environment steps are taken"
-            )
-        MixedReplayBuffer.check_arguments(given["buffer_size"], given["offline_fraction"], n_envs)
-
-    @property
-    def online_timesteps(self) -> int:
-        """:return: Environment steps taken by :meth:`finetune` so far"""
-        return 0 if self.finetune_start is None else self.num_timesteps - self.finetune_start
-
-    def save_replay_buffer(self, path: Any) -> None:
-        """
-        Save the online transitions of fine-tuning (the dataset is not copied: :meth:`load_replay_buffer` takes it
-        from the model), as a weights-only torch file.
-
-        :param path: The file
-        """
-        if not isinstance(self.replay_buffer, MixedReplayBuffer):
-            raise ValueError(f"This {type(self).__name__} holds no online transitions: it has not been fine-tuned")
-        self.replay_buffer.save(path)
-
-    def load_replay_buffer(self, path: Any, truncate_last_traj: bool = True) -> None:
-        """
-        Restore the online transitions saved by :meth:`save_replay_buffer`, beside the model's dataset.
-
-        :param path: The file
-        :param truncate_last_traj: Unused (SB3's argument for its optimized buffers)
-        """
-        self.replay_buffer = MixedReplayBuffer.load(path, self.dataset, self.n_envs)
 
     @classmethod
     def load(  # type: ignore[override]
@@ -745,7 +513,7 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         """
         buffer = None if dataset is None else as_offline_buffer(dataset, device)
         if buffer is not None:
-            env = _dataset_env(buffer, env)
+            env = buffer.env_for(env)
         check_model_zip(path)
         check_saved_algorithm(cls, path)
         if not trusted:
@@ -761,15 +529,6 @@ class OfflineAlgorithm(OffPolicyAlgorithm):
         if buffer is not None:
             model.set_dataset(buffer)
         return model
-
-
-def _dataset_env(buffer: OfflineReplayBuffer, env: GymEnv | str | None) -> GymEnv:
-    """The env to build a model with: the dataset's own by default (the model applies the dataset's transforms)."""
-    if env is None:
-        return buffer.make_env()
-    if isinstance(env, str):
-        return buffer.make_env() if env == buffer.env_id else make_env(env)
-    return env
 
 
 def _accept_env_observation_space(objects: dict[str, Any], env: GymEnv | None) -> None:

@@ -408,6 +408,16 @@ class OfflineReplayBuffer(ReplayBuffer):
         """:return: Id of the Gymnasium env the data comes from, if known"""
         return self.env_spec.id if isinstance(self.env_spec, EnvSpec) else self.env_spec
 
+    def env_for(self, env: gym.Env | VecEnv | str | None) -> gym.Env | VecEnv:
+        """
+        :param env: The env a model of this dataset is given: None or the dataset's env id for the dataset's own
+            (:meth:`make_env`), another id for that env, or an env
+        :return: The env
+        """
+        if env is None or env == self.env_id:
+            return self.make_env()
+        return make_env(env) if isinstance(env, str) else env
+
     def make_env(self, **kwargs: Any) -> gym.Env:
         """
         Make the dataset's env: its own observations (flattened where the data's are) and actions, which a model
