@@ -42,6 +42,7 @@ from sb3_rlad import (
     RLADTQC,
     TD3BC,
     GaussianBC,
+    OfflineCrossQ,
     OfflineReplayBuffer,
     OfflineSAC,
     OfflineTD3,
@@ -58,6 +59,7 @@ RESULTS = Path(__file__).parent / "results"
 POLICY_KWARGS = {"net_arch": [256, 256]}
 BATCH_SIZE = 256
 BASELINE = "SB3 SAC.train()"
+TORCH_OPTIMIZER_STEP = "OfflineSAC torch.optim step"
 # The variants also measured on a fine-tuning batch (finetune(): half the batch from the online transitions)
 FINETUNE_ROWS = ("OfflineSAC", "RLADSAC recommended setting")
 
@@ -103,6 +105,8 @@ def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[
     recommended = {"detector": density, "weight_fn": "none", "actor_penalty": 0.1, "ent_coef": 0.05}
     settings: dict[str, tuple[type[OfflineAlgorithm], dict[str, Any]]] = {
         "OfflineSAC": (OfflineSAC, {}),
+        # The fused Adam through torch.optim's zero_grad(), backward(), step() instead of its kernel called directly
+        TORCH_OPTIMIZER_STEP: (OfflineSAC, {}),
         # The recommended setting without its actor penalty: the reference of the penalty's cost
         "OfflineSAC ent_coef=0.05": (OfflineSAC, {"ent_coef": 0.05}),
         "RLADSAC deep_svdd (paper weights)": (RLADSAC, {"detector": svdd}),
@@ -114,6 +118,7 @@ def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[
         "TD3BC": (TD3BC, {}),
         "OfflineTQC": (OfflineTQC, {"policy_kwargs": {**POLICY_KWARGS, "n_quantiles": 25}}),
         "RLADTQC action_density penalties": (RLADTQC, {**penalties, "policy_kwargs": {**POLICY_KWARGS, "n_quantiles": 25}}),
+        "OfflineCrossQ": (OfflineCrossQ, {"policy_kwargs": {}}),
         "RLADCrossQ deep_svdd": (RLADCrossQ, {"detector": svdd, "policy_kwargs": {}}),
         "BC": (BC, {}),
         "GaussianBC": (GaussianBC, {}),
@@ -128,6 +133,12 @@ def make_variants(buffer: OfflineReplayBuffer, only: str | None = None) -> dict[
             model = algo("MlpPolicy", dataset=buffer, batch_size=BATCH_SIZE, seed=0, device="cpu",
                          compile_update=compiled, **{"policy_kwargs": dict(POLICY_KWARGS), **kwargs})  # fmt: skip
             model.set_logger(configure(None, []))
+            if label == TORCH_OPTIMIZER_STEP:
+                if compiled:
+                    continue
+                for adam in model._functional_adams:
+                    if adam is not None:
+                        adam.is_plain_adam = False
             name = f"{label}{', compiled' if compiled else ''}"
             variants[name] = partial(train_on, model, buffer)
             if label in FINETUNE_ROWS:

@@ -228,7 +228,7 @@ def test_the_penalties_can_be_scaled_down_on_the_online_rows_of_each_batch(tmp_p
     data = model.replay_buffer.sample(32)
     actions = model.actor.action_log_prob(data.observations)[0].detach().requires_grad_(True)
     # Actor penalty: its mean weighted by the rows' shares; the online rows' actions get that share of its gradient
-    loss = model.actor_objective(th.zeros(32, 1), th.ones(32, 1), data.observations, actions, None)
+    loss = model.update_terms.actor_loss(th.zeros(32, 1), th.ones(32, 1), data.observations, actions, None)
     z = model.standardized_scores(model.detector.score(data.observations, actions.detach()))
     expected = (z[:16].sum() + online_scale * z[16:].sum()) / (16 + online_scale * 16)
     th.testing.assert_close(loss, model.actor_penalty * expected)
@@ -239,7 +239,7 @@ def test_the_penalties_can_be_scaled_down_on_the_online_rows_of_each_batch(tmp_p
     th.testing.assert_close(gradient, full_gradient * shares / shares.sum())
     assert float(gradient[:16].abs().max()) > 0.0
     # Target penalty: the clipped standardized score times the row's share
-    _, penalty = model.bootstrap_terms(data.next_observations, data.actions)
+    _, penalty = model.update_terms.bootstrap(data.next_observations, data.actions)
     assert penalty is not None
     z_next = model.standardized_scores(model.detector.score(data.next_observations, data.actions))
     clipped = z_next.clamp(0.0, model.target_penalty_clip).unsqueeze(1)
@@ -261,9 +261,9 @@ def test_online_only_batches_that_spare_online_rows_have_no_penalty() -> None:
     assert model._penalized_rows == 0
     observations = th.zeros(32, 2)
     actions = th.zeros(32, 1, requires_grad=True)
-    loss = model.actor_objective(-th.full((32, 1), 4.0), th.full((32, 1), 2.0), observations, actions, None)
+    loss = model.update_terms.actor_loss(-th.full((32, 1), 4.0), th.full((32, 1), 2.0), observations, actions, None)
     assert float(loss) == -2.0  # the objective over its batch mean |Q|, nothing added
-    _, penalty = model.bootstrap_terms(observations, actions.detach())
+    _, penalty = model.update_terms.bootstrap(observations, actions.detach())
     assert penalty is not None and float(penalty.abs().max()) == 0.0
 
 

@@ -105,7 +105,7 @@ def test_actor_penalty_gradient_matches_autograd_reference(
     assert bool((z < 0).any()) and bool((z > 0).any())  # the floor of 0 is reached by some samples, not all
     assert model.log_ent_coef is not None
     ent_coef = th.exp(model.log_ent_coef.detach())
-    loss = model._actor_loss(data, actions, log_prob.reshape(-1, 1), ent_coef, None)
+    loss = model._actor_loss(data, actions, log_prob.reshape(-1, 1), ent_coef, model.update_terms, None)
     expected = reference_actor_loss(model, data, actions, log_prob.reshape(-1, 1))
     th.testing.assert_close(loss, expected)
     params = list(model.actor.parameters())
@@ -113,7 +113,7 @@ def test_actor_penalty_gradient_matches_autograd_reference(
     for ours, reference in zip(gradients, th.autograd.grad(expected, params, retain_graph=True), strict=True):
         th.testing.assert_close(ours, reference)
     # The penalty's gradient is not zero: it reaches the actor through the detector
-    penalty_only = model.actor_objective(
+    penalty_only = model.update_terms.actor_loss(
         th.zeros_like(log_prob.reshape(-1, 1)), th.ones(64, 1), data.observations, actions, None
     )
     assert max(float(grad.abs().max()) for grad in th.autograd.grad(penalty_only, params)) > 1e-4
@@ -123,7 +123,7 @@ def test_target_penalty_is_the_clipped_standardized_score(dataset: OfflineReplay
     model = make(RLADSAC, dataset, detector=density, weight_fn="none", target_penalty=0.7, target_penalty_clip=1.5)
     data = batch(dataset)
     next_actions = th.rand_like(data.actions) * 2 - 1
-    weights, penalty = model.bootstrap_terms(data.next_observations, next_actions)
+    weights, penalty = model.update_terms.bootstrap(data.next_observations, next_actions)
     assert weights is None and penalty is not None
     stats = density.calibration_stats
     z = (density.score(data.next_observations, next_actions) - stats["median"]) / stats["spread"]

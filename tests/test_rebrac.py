@@ -66,7 +66,7 @@ def test_the_actor_loss_and_the_target_penalty_are_the_papers() -> None:
     pi = model.actor(batch.observations)
     q = th.min(th.cat(model.critic(batch.observations, pi), dim=1), dim=1).values
     expected = (0.3 * ((pi - batch.actions) ** 2).sum(dim=1) - q / q.abs().mean().detach()).mean()
-    assert th.allclose(model._actor_loss(batch, None), expected)
+    assert th.allclose(model._actor_loss(batch, None, None), expected)
     next_actions = batch.actions.flip(0)
     plain = OfflineTD3._next_value(model, batch, next_actions)
     data_next_actions = cast(SamplesWithNextActions, batch).next_actions

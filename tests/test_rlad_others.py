@@ -177,7 +177,6 @@ def test_delayed_actor_loss_is_logged_over_its_own_updates(
     assert model.update_statistics() == {}
 
     # A loss that only delayed updates have is averaged over those updates.
-    model._layer_statistics = {}
     model.record_update({"critic_loss": th.tensor(1.0)}, th.ones(4, 2))
     model.record_update({"critic_loss": th.tensor(3.0), "actor_loss": th.tensor(-2.0)}, th.full((4, 2), 3.0))
     model.record_update({"critic_loss": th.tensor(5.0)}, th.ones(4, 2))

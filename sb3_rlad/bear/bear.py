@@ -14,6 +14,7 @@ from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
 from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.update_terms import UpdateTerms, actor_loss, target_terms, with_statistics
 from sb3_rlad.common.validation import is_share
 
 MMDKernel = Literal["laplacian", "gaussian"]
@@ -67,7 +68,7 @@ class BEAR(OfflineAlgorithm, SAC):
     1. Behaviour model: one step on the conditional VAE's loss ``mse + vae_kl_weight * KL`` on the batch's (s, a).
     2. Target: ``n_target_samples`` actions a'_i ~ pi(s'); ``v_i = lambda min_j Qtarget_j(s', a'_i) +
        (1 - lambda) max_j Qtarget_j(s', a'_i)``; ``a'* = argmax_i v_i`` (the action whose value the target uses, also
-       the one the detector scores); ``y = r + gamma (1 - d) (v* - ent_coef log pi(a'*|s'))``.
+       the one the update's terms take); ``y = r + gamma (1 - d) (v* - ent_coef log pi(a'*|s'))``.
     3. Critic: ``sum_j mean_b[(Q_j(s_b, a_b) - y_b)^2]``.
     4. Actor: ``mean_b[ent_coef log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b)] + mean_b[lagrange (MMD_b - mmd_threshold)]``,
        MMD between ``n_mmd_samples`` pre-tanh actions of pi(s_b) and of the VAE at s_b (the VAE's samples carry
@@ -217,9 +218,10 @@ class BEAR(OfflineAlgorithm, SAC):
         warming_up = self._n_updates < self.warmup_steps
         optimizers = self._step_optimizers()
         if self._compiled_update is None:
-            losses, q_values = self._update(data, None, warming_up, *optimizers)
+            losses, q_values = self._update(data, None, self.update_terms, warming_up, *optimizers)
         else:
-            losses, q_values = self._compiled_update(data, self._draw_noise(data, warming_up), warming_up, *optimizers)
+            noise = self._draw_noise(data, warming_up)
+            losses, q_values = self._compiled_update(data, noise, self.update_terms, warming_up, *optimizers)
         if self._n_updates % self.target_update_interval == 0:
             self.update_targets()
         self._n_updates += 1
@@ -244,6 +246,7 @@ class BEAR(OfflineAlgorithm, SAC):
         self,
         data: ReplayBufferSamples,
         noise: BEARNoise | None,
+        terms: UpdateTerms | None,
         warming_up: bool,
         vae_optimizer: StepOptimizer,
         critic_optimizer: StepOptimizer,
@@ -256,6 +259,7 @@ class BEAR(OfflineAlgorithm, SAC):
 
         :param data: The batch
         :param noise: The update's random numbers (:meth:`_draw_noise`); None: each drawn where it is used
+        :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param warming_up: Whether the actor minimizes the MMD term only (the first ``warmup_steps`` updates)
         :param vae_optimizer: The behaviour VAE's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
         :param critic_optimizer: The critic's optimizer
@@ -269,7 +273,7 @@ class BEAR(OfflineAlgorithm, SAC):
 
         with th.no_grad():
             target_q_values, next_actions = self._target(data, None if noise is None else noise.next_actions)
-            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            weights, target_penalty = target_terms(terms, data.next_observations, next_actions)
             if target_penalty is not None:
                 # The penalty of the value at a'*, inside the discount: y = r + gamma (1 - d) (v(s', a'*) - penalty)
                 target_q_values = target_q_values - (1 - data.dones) * self.gamma * target_penalty
@@ -278,10 +282,10 @@ class BEAR(OfflineAlgorithm, SAC):
         descend(critic_loss, critic_optimizer)
 
         losses = self._actor_and_lagrange_step(
-            data, weights, noise, warming_up, actor_optimizer, ent_coef_optimizer, lagrange_optimizer
+            data, terms, weights, noise, warming_up, actor_optimizer, ent_coef_optimizer, lagrange_optimizer
         )
         losses.update(vae_loss=vae_loss.detach(), critic_loss=critic_loss.detach())
-        return losses, th.cat(current_q_values, dim=1).detach()
+        return with_statistics(losses, terms), th.cat(current_q_values, dim=1).detach()
 
     def _target(self, data: ReplayBufferSamples, noise: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor]:
         """
@@ -306,6 +310,7 @@ class BEAR(OfflineAlgorithm, SAC):
     def _actor_and_lagrange_step(
         self,
         data: ReplayBufferSamples,
+        terms: UpdateTerms | None,
         weights: th.Tensor | None,
         noise: BEARNoise | None,
         warming_up: bool,
@@ -328,7 +333,7 @@ class BEAR(OfflineAlgorithm, SAC):
             )
         distance = mmd(policy_samples, behaviour_samples, self.mmd_kernel, self.mmd_sigma)
         lagrange = self.log_lagrange.detach().exp()
-        actor_loss = (lagrange * (distance - self.mmd_threshold)).mean()
+        loss = (lagrange * (distance - self.mmd_threshold)).mean()
         losses: dict[str, th.Tensor] = {}
         if not warming_up:
             actions_pi, log_prob = sample_squashed_gaussian(mean, log_std, None if noise is None else noise.actions)
@@ -337,15 +342,15 @@ class BEAR(OfflineAlgorithm, SAC):
             losses.update(ent_coef_step(self, log_prob, ent_coef_optimizer))
             min_qf_pi = th.cat(self.critic(observations, actions_pi), dim=1).min(dim=1, keepdim=True).values
             objective = ent_coef * log_prob - min_qf_pi
-            actor_loss = actor_loss + self.actor_objective(objective, min_qf_pi, observations, actions_pi, weights)
+            loss = loss + actor_loss(terms, objective, min_qf_pi, observations, actions_pi, weights)
             losses["ent_coef"] = ent_coef.mean()
-        descend(actor_loss, actor_optimizer)
+        descend(loss, actor_optimizer)
 
         lagrange_loss = -(self.log_lagrange.exp() * (distance.detach() - self.mmd_threshold)).mean()
         descend(lagrange_loss, lagrange_optimizer)
         with th.no_grad():
             self.log_lagrange.clamp_(*self.log_lagrange_bounds)
-        losses.update(actor_loss=actor_loss.detach(), mmd=distance.detach().mean(), lagrange=lagrange,
+        losses.update(actor_loss=loss.detach(), mmd=distance.detach().mean(), lagrange=lagrange,
                       lagrange_loss=lagrange_loss.detach())  # fmt: skip
         return losses
 

@@ -70,7 +70,7 @@ class OnlineFineTuning(OffPolicyAlgorithm):
         ``total_timesteps`` counts environment steps, as SB3 does online; ``num_timesteps`` goes on from the offline
         phase's count (``finetune_start`` records where fine-tuning began), so callbacks, the logger and
         :class:`~sb3_rlad.common.callbacks.OfflineEvalCallback` continue their curves. The algorithm's update is the
-        same as offline (its loss, the RLAD terms of an RLAD model). A second call continues the fine-tuning (its
+        same as offline (its loss, and the terms passed into it). A second call continues the fine-tuning (its
         buffer settings are those of the first call); after :meth:`load`, :meth:`load_replay_buffer` restores the
         online transitions.
 

@@ -19,7 +19,6 @@ from sb3_rlad.common.entropy import check_ent_coef
 from sb3_rlad.common.fast_step import AdamTensors, CompiledStep, FunctionalAdam, unsupported_reason
 from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.finetuning import OnlineFineTuning
-from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline_buffer import DatasetTransforms, OfflineReplayBuffer
 from sb3_rlad.common.safe_load import (
@@ -32,6 +31,7 @@ from sb3_rlad.common.safe_load import (
 )
 from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.common.update_monitor import UpdateMonitor
+from sb3_rlad.common.update_terms import UpdateTerms
 from sb3_rlad.common.validation import check_sizes, is_finite_number, is_share
 
 DatasetLike: TypeAlias = str | minari.MinariDataset | OfflineReplayBuffer | ReplayBuffer | Sequence[str | minari.MinariDataset]
@@ -72,10 +72,9 @@ class OfflineAlgorithm(OnlineFineTuning):
     What every offline algorithm shares lives here: the loop of gradient steps in :meth:`learn` (an algorithm
     implements :meth:`_gradient_step` and logs it with :meth:`record_update`), the statistics and the divergence
     guard (:class:`~sb3_rlad.common.update_monitor.UpdateMonitor`), the soft target updates, the fused optimizers
-    and the compiled update; fine-tuning online is :class:`~sb3_rlad.common.finetuning.OnlineFineTuning`'s. Two
-    hooks let a layer above act on the pairs the critic bootstraps from and on the actor loss (RLAD's weights and
-    penalties): :meth:`bootstrap_terms` and :meth:`actor_objective`; here they leave the update as the algorithm's
-    own.
+    and the compiled update; fine-tuning online is :class:`~sb3_rlad.common.finetuning.OnlineFineTuning`'s. A layer
+    above passes its terms into the update (``update_terms``, :class:`~sb3_rlad.common.update_terms.UpdateTerms`);
+    here there are none, and the update is the algorithm's own.
 
     :param policy: The policy model to use (MlpPolicy, ...)
     :param env: The environment (or its id) of the dataset; default: the dataset's own env
@@ -125,6 +124,7 @@ class OfflineAlgorithm(OnlineFineTuning):
             raise ValueError(f"{type(self).__name__} has no compiled update: compile_update must be False or 'auto'")
         self.compile_update = compile_update
         self.finetune_start = None
+        self.update_terms: UpdateTerms | None = None
         self.max_abs_q = max_abs_q
         self.divergence_check_interval = divergence_check_interval
         self.fused_optimizers = fused_optimizers
@@ -303,43 +303,10 @@ class OfflineAlgorithm(OnlineFineTuning):
         for updater in self._target_updaters:
             updater.update(self.tau)
 
-    # Hooks of a layer that acts on the bootstrap and the actor loss (RLAD)
-
-    def bootstrap_terms(
-        self, next_observations: th.Tensor, next_actions: th.Tensor
-    ) -> tuple[th.Tensor | None, th.Tensor | None]:
-        """
-        :param next_observations: s' of the batch
-        :param next_actions: a', the actions the target bootstraps from
-        :return: Per-sample weights of the Bellman errors and penalties subtracted from the bootstrapped values,
-            each of shape (batch, 1) or None; here both None (the algorithm's own update)
-        """
-        return None, None
-
-    def actor_objective(
-        self,
-        objective: th.Tensor,
-        q_values: th.Tensor,
-        observations: th.Tensor,
-        actions_pi: th.Tensor,
-        bootstrap_weights: th.Tensor | None,
-    ) -> th.Tensor:
-        """
-        :param objective: The algorithm's per-sample actor loss, shape (batch, 1)
-        :param q_values: The Q-values in it, shape (batch, 1)
-        :param observations: s of the batch
-        :param actions_pi: The policy's actions the objective evaluates
-        :param bootstrap_weights: The weights :meth:`bootstrap_terms` gave this batch
-        :return: The actor loss; here ``mean_b objective_b``
-        """
-        return weighted_mean(objective, None)
-
     # Logging and the divergence guard, without a host sync per update
 
     def _reset_update_statistics(self) -> None:
         self._monitor = UpdateMonitor(self.device, self.max_abs_q, type(self).__name__)
-        # Statistics of the current update that a layer above adds, by their full logger key ("rlad/weight_mean")
-        self._layer_statistics: dict[str, th.Tensor] = {}
 
     def record_update(self, losses: dict[str, th.Tensor], q_values: th.Tensor | None) -> None:
         """
@@ -347,12 +314,13 @@ class OfflineAlgorithm(OnlineFineTuning):
         (:class:`~sb3_rlad.common.update_monitor.UpdateMonitor`, no host sync). Called once per gradient step, after
         ``_n_updates`` counts it. A loss that only some updates have (a delayed actor update) is averaged over those.
 
-        :param losses: 0-d loss tensors by name (``critic_loss``, ``actor_loss``, ...), logged as ``train/<name>``
+        :param losses: 0-d loss tensors by name (``critic_loss``, ``actor_loss``, ...), logged as ``train/<name>``, and
+            the statistics of the update's terms by their full logger key
         :param q_values: The critic's Q-values of the batch's (s, a), logged as ``train/abs_q_max`` (the batch's
             largest ``|Q|``, which must stay below ``max_abs_q``) and ``train/mean_q``; None for an algorithm
             without a critic (BC)
         """
-        self._monitor.record(self._n_updates, losses, q_values, self._layer_statistics)
+        self._monitor.record(self._n_updates, losses, q_values)
         if self._n_updates % self.divergence_check_interval == 0:
             self.check_divergence()
 
@@ -392,7 +360,7 @@ class OfflineAlgorithm(OnlineFineTuning):
             "_functional_adams",
             "_adam_tensors",
             "_monitor",
-            "_layer_statistics",
+            "update_terms",
         ]
 
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:

@@ -10,6 +10,7 @@ from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
 from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.update_terms import UpdateTerms, actor_loss, target_terms, with_statistics
 
 
 class UpdateNoise(NamedTuple):
@@ -69,8 +70,8 @@ class SoftActorCritic(OfflineAlgorithm):
         if self._compiled_update is None:
             if self.use_sde:
                 self.actor.reset_noise()
-            return self._update(data, None, *optimizers)
-        return self._compiled_update(data, self._draw_noise(data), *optimizers)
+            return self._update(data, None, self.update_terms, *optimizers)
+        return self._compiled_update(data, self._draw_noise(data), self.update_terms, *optimizers)
 
     def _draw_noise(self, data: ReplayBufferSamples) -> UpdateNoise:
         """:return: The random numbers of :meth:`_update`, drawn in the order the eager step draws them"""
@@ -80,6 +81,7 @@ class SoftActorCritic(OfflineAlgorithm):
         self,
         data: ReplayBufferSamples,
         noise: UpdateNoise | None,
+        terms: UpdateTerms | None,
         actor_optimizer: StepOptimizer,
         critic_optimizer: StepOptimizer,
         ent_coef_optimizer: StepOptimizer | None,
@@ -89,6 +91,7 @@ class SoftActorCritic(OfflineAlgorithm):
 
         :param data: The batch
         :param noise: The update's random numbers (:meth:`_draw_noise`); None: each drawn where it is used
+        :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
         :param critic_optimizer: The critic's optimizer
         :param ent_coef_optimizer: The entropy coefficient's optimizer; None when the coefficient is fixed
@@ -101,18 +104,18 @@ class SoftActorCritic(OfflineAlgorithm):
         with th.no_grad():
             next_noise = None if noise is None else noise.next_actions
             next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
-            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            weights, target_penalty = target_terms(terms, data.next_observations, next_actions)
             target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef, target_penalty)
 
         current_q_values = self.critic(data.observations, data.actions)
         critic_noise = None if noise is None else noise.critic
         critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights, critic_noise)
         descend(critic_loss, critic_optimizer)
-        actor_loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
-        descend(actor_loss, actor_optimizer)
-        losses.update(critic_loss=critic_loss.detach(), actor_loss=actor_loss.detach(), ent_coef=ent_coef.mean())
+        loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, terms, weights)
+        descend(loss, actor_optimizer)
+        losses.update(critic_loss=critic_loss.detach(), actor_loss=loss.detach(), ent_coef=ent_coef.mean())
         losses.update({name: value.detach() for name, value in critic_logs.items()})
-        return losses, self._q_statistics(current_q_values).detach()
+        return with_statistics(losses, terms), self._q_statistics(current_q_values).detach()
 
     def _q_statistics(self, current_q_values: Any) -> th.Tensor:
         """
@@ -170,6 +173,7 @@ class SoftActorCritic(OfflineAlgorithm):
         actions_pi: th.Tensor,
         log_prob: th.Tensor,
         ent_coef: th.Tensor,
+        terms: UpdateTerms | None,
         weights: th.Tensor | None,
     ) -> th.Tensor:
         """
@@ -177,8 +181,10 @@ class SoftActorCritic(OfflineAlgorithm):
         :param actions_pi: a~ ~ pi(s), reparametrized, shape (batch, action_dim)
         :param log_prob: log pi(a~|s), shape (batch, 1)
         :param ent_coef: The entropy coefficient of this update
+        :param terms: The update's terms, or None
         :param weights: The per-sample weights of the critic loss, or None
-        :return: The actor loss on ``alpha log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b)`` (:meth:`actor_objective`)
+        :return: The actor loss on ``alpha log pi(a~_b|s_b) - min_j Q_j(s_b, a~_b)`` (with the terms',
+            :func:`~sb3_rlad.common.update_terms.actor_loss`)
         """
         min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
-        return self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
+        return actor_loss(terms, ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)

@@ -34,20 +34,17 @@ class UpdateMonitor:
         self._bounds: dict[tuple[tuple[str, ...], bool], th.Tensor] = {}
         self._first_bad: dict[tuple[tuple[str, ...], bool], th.Tensor] = {}
 
-    def record(
-        self, update: int, losses: dict[str, th.Tensor], q_values: th.Tensor | None, extra: dict[str, th.Tensor]
-    ) -> None:
+    def record(self, update: int, losses: dict[str, th.Tensor], q_values: th.Tensor | None) -> None:
         """
         Add one update's statistics and checks.
 
         :param update: The update's number (the one a :class:`DivergenceError` names)
-        :param losses: 0-d loss tensors by name, each checked to be finite
+        :param losses: 0-d losses and statistics by name, each checked to be finite
         :param q_values: The critic's Q-values of the batch, or None (no critic): their largest ``|Q|`` and their mean
             are recorded as ``abs_q_max`` and ``mean_q``, the first checked against ``max_abs_q``
-        :param extra: Other 0-d statistics by name, recorded unchecked
         """
         q_statistics = {} if q_values is None else {"abs_q_max": q_values.abs().amax(), "mean_q": q_values.mean()}
-        statistics = {**losses, **q_statistics, **extra}
+        statistics = {**losses, **q_statistics}
         names = tuple(statistics)
         values = th.stack(tuple(statistics.values())).detach()
         total = self._sums.get(names)

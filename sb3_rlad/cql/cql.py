@@ -12,6 +12,7 @@ from sb3_rlad.common.fast_step import FunctionalAdam
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
 from sb3_rlad.common.soft_actor_critic import UpdateNoise
+from sb3_rlad.common.update_terms import UpdateTerms
 from sb3_rlad.sac import OfflineSAC
 
 SelfCQL = TypeVar("SelfCQL", bound="CQL")
@@ -268,11 +269,12 @@ class CQL(OfflineSAC):
         actions_pi: th.Tensor,
         log_prob: th.Tensor,
         ent_coef: th.Tensor,
+        terms: UpdateTerms | None,
         weights: th.Tensor | None,
     ) -> th.Tensor:
         """SAC's actor loss, or behaviour cloning during the first ``bc_steps`` updates."""
         if not self._cloning_behaviour:
-            return super()._actor_loss(data, actions_pi, log_prob, ent_coef, weights)
+            return super()._actor_loss(data, actions_pi, log_prob, ent_coef, terms, weights)
         log_prob_data = data_log_prob(self.actor, data.observations, data.actions)
         return (ent_coef * log_prob - log_prob_data).mean()
 

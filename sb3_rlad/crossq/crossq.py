@@ -13,6 +13,7 @@ from sb3_rlad.common.fast_step import StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.target_update import TargetUpdater
+from sb3_rlad.common.update_terms import UpdateTerms, actor_loss, target_terms, with_statistics
 
 SelfOfflineCrossQ = TypeVar("SelfOfflineCrossQ", bound="OfflineCrossQ")
 
@@ -61,12 +62,13 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         if self._compiled_update is None:
             if self.use_sde:
                 self.actor.reset_noise()
-            losses, q_values = self._update(data, None, None, update_actor, *optimizers)
+            losses, q_values = self._update(data, None, None, self.update_terms, update_actor, *optimizers)
         else:
             # The random numbers of the update, drawn in the eager step's order: at s', then (delayed updates) at s
             next_noise = th.empty_like(data.actions).normal_()
             actor_noise = th.empty_like(data.actions).normal_() if update_actor else None
-            losses, q_values = self._compiled_update(data, next_noise, actor_noise, update_actor, *optimizers)
+            terms = self.update_terms
+            losses, q_values = self._compiled_update(data, next_noise, actor_noise, terms, update_actor, *optimizers)
         self.record_update(losses, q_values)
 
     def _update(
@@ -74,6 +76,7 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         data: ReplayBufferSamples,
         next_noise: th.Tensor | None,
         actor_noise: th.Tensor | None,
+        terms: UpdateTerms | None,
         update_actor: bool,
         actor_optimizer: StepOptimizer,
         critic_optimizer: StepOptimizer,
@@ -86,6 +89,7 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         :param data: The batch
         :param next_noise: The standard normal draws of a' ~ pi(s'); None: drawn where they are used
         :param actor_noise: The same of a~ ~ pi(s) (delayed updates only)
+        :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param update_actor: Whether this update includes the delayed updates
         :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
         :param critic_optimizer: The critic's optimizer
@@ -97,7 +101,7 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         with th.no_grad():
             set_renorm_training(self._actor_renorms, False)
             next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
-            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            weights, target_penalty = target_terms(terms, data.next_observations, next_actions)
 
         # One joint pass of (s, a) and (s', a'): the BatchRenorm statistics are those of the mixture.
         set_renorm_training(self._critic_renorms, True)
@@ -122,7 +126,7 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         descend(critic_loss, critic_optimizer)
         losses = {"critic_loss": critic_loss.detach(), "ent_coef": ent_coef.mean()}
         if not update_actor:
-            return losses, current_q_values.detach()
+            return with_statistics(losses, terms), current_q_values.detach()
 
         set_renorm_training(self._actor_renorms, True)
         actions_pi, log_prob = actor_log_prob(self.actor, data.observations, actor_noise)
@@ -130,10 +134,10 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         losses.update(ent_coef_step(self, log_prob, ent_coef_optimizer))
         set_renorm_training(self._critic_renorms, False)
         min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
-        actor_loss = self.actor_objective(ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
-        descend(actor_loss, actor_optimizer)
-        losses["actor_loss"] = actor_loss.detach()
-        return losses, current_q_values.detach()
+        loss = actor_loss(terms, ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
+        descend(loss, actor_optimizer)
+        losses["actor_loss"] = loss.detach()
+        return with_statistics(losses, terms), current_q_values.detach()
 
     def learn(
         self: SelfOfflineCrossQ,

@@ -8,6 +8,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer, SamplesWithNextActions
+from sb3_rlad.common.update_terms import UpdateTerms
 from sb3_rlad.common.validation import is_finite_number
 from sb3_rlad.rebrac.policies import ReBRACPolicy
 from sb3_rlad.td3 import OfflineTD3
@@ -105,8 +106,8 @@ class ReBRAC(OfflineTD3):
         data_next_actions = cast(SamplesWithNextActions, data).next_actions
         return value - self.critic_beta * (next_actions - data_next_actions).square().sum(dim=1, keepdim=True)
 
-    def _actor_loss(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
-        """:return: ReBRAC's actor loss on the batch (``weights`` is None: ReBRAC has none)"""
+    def _actor_loss(self, data: ReplayBufferSamples, terms: UpdateTerms | None, weights: th.Tensor | None) -> th.Tensor:
+        """:return: ReBRAC's actor loss on the batch (``terms`` is None: ReBRAC has none)"""
         actions_pi = self.actor(data.observations)
         q_pi = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1).values
         loss = -q_pi / q_pi.abs().mean().detach() if self.normalize_q else -q_pi

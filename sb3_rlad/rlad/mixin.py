@@ -9,7 +9,6 @@ from typing import Any, ClassVar, Literal, TypeVar
 import torch as th
 
 from sb3_rlad.common.files import file_sha256
-from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
 from sb3_rlad.common.offline import OfflineAlgorithm, as_offline_buffer
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
@@ -18,13 +17,11 @@ from sb3_rlad.detectors import BaseDetector, DetectorFileError, load_detector, m
 from sb3_rlad.detectors.inputs import DetectorData
 from sb3_rlad.detectors.registry import DETECTOR_REGISTRY, registered_detector
 from sb3_rlad.rlad.setting import SETTING_TERMS, Setting, setting_values, terminal_share
-from sb3_rlad.rlad.weights import WeightFunction, score_weighting, weight_statistics
+from sb3_rlad.rlad.terms import RLADTerms
+from sb3_rlad.rlad.weights import WeightFunction, score_weighting
 
 ActorWeighting = Literal["next", "current", "none"]
 SelfRLADMixin = TypeVar("SelfRLADMixin", bound="RLADMixin")
-
-# Lower bound on the batch mean |Q| that divides the actor objective under an actor penalty
-MIN_Q_SCALE = 1e-3
 
 
 def detector_path(model_path: str | os.PathLike) -> Path:
@@ -66,8 +63,8 @@ class RLADMixin(OfflineAlgorithm):
     (:func:`~sb3_rlad.rlad.setting.recommended_terms`); ``"paper"`` is the RLAD paper's form: Deep SVDD and its
     loss weights bounded by 1, no penalty, raw observations, the host's own entropy coefficient.
 
-    Put it first in the bases of an offline algorithm (``class RLADSAC(RLADMixin, OfflineSAC)``): the host's
-    update calls :meth:`bootstrap_terms` and :meth:`actor_objective`, which this mixin fills in. A detector
+    Put it first in the bases of an offline algorithm (``class RLADSAC(RLADMixin, OfflineSAC)``): the model passes
+    its :class:`~sb3_rlad.rlad.terms.RLADTerms` into the host's update (``update_terms``). A detector
     given by name is fitted on the dataset before the first update. ``save()`` writes the detector next to the
     zip (``model.detector.pt``), never into it.
 
@@ -107,6 +104,8 @@ class RLADMixin(OfflineAlgorithm):
 
     # Whether the recommended setting chooses the host's entropy coefficient from the data
     entropy_from_data: ClassVar[bool] = True
+    # The terms the host's update takes (set up with the model)
+    update_terms: RLADTerms
 
     def __init__(
         self,
@@ -226,6 +225,7 @@ class RLADMixin(OfflineAlgorithm):
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        self.update_terms = RLADTerms(self)
         # Multiplies both penalties: 1 offline, decayed by finetune(penalty_decay_steps=...)
         self.penalty_scale = th.ones((), device=self.device)
         if self._pending_detector is not None:
@@ -338,102 +338,13 @@ class RLADMixin(OfflineAlgorithm):
         """
         return (scores - self._score_median) * self._score_scale
 
-    def bootstrap_terms(
-        self, next_observations: th.Tensor, next_actions: th.Tensor
-    ) -> tuple[th.Tensor | None, th.Tensor | None]:
-        """
-        Score the pairs the target bootstraps from once, for the loss weights and the target penalty.
-
-        :param next_observations: s' of the batch
-        :param next_actions: a', the actions the target bootstraps from
-        :return: Detached weights w(s', a') and target penalties ``beta clip(z(s', a'), 0, c)``, each of shape
-            (batch, 1), or None for a term that is off
-        """
-        self._layer_statistics = {}
-        if not (self.weights_losses or self.target_penalty > 0):
-            return None, None
-        assert self.detector is not None, "train() needs a fitted detector: call learn() or fit_detector() first"
-        scores = self.detector.score(next_observations, next_actions)
-        weights = penalty = None
-        statistics = {"score_mean": scores.mean()}
-        if self.weights_losses:
-            weights = self._weighting(scores)
-            statistics.update(weight_statistics(weights))
-            weights = weights.unsqueeze(1)
-        if self.target_penalty > 0:
-            strength = self.target_penalty * self.penalty_scale
-            penalty = strength * self.standardized_scores(scores).clamp(0.0, self.target_penalty_clip)
-            if self._row_penalty_scales is not None:
-                penalty = penalty * self._row_penalty_scales
-            statistics["penalty_target"] = penalty.mean()
-            penalty = penalty.unsqueeze(1)
-        self._layer_statistics = {f"rlad/{name}": value for name, value in statistics.items()}
-        return weights, penalty
-
     def bootstrap_weights(self, next_observations: th.Tensor, next_actions: th.Tensor) -> th.Tensor | None:
         """
         :param next_observations: s' of the batch
         :param next_actions: a' ~ pi(s'), the actions the target bootstraps from
         :return: Detached weights w(s', a') of shape (batch, 1), or None without weighting
         """
-        return self.bootstrap_terms(next_observations, next_actions)[0]
-
-    def actor_weights(
-        self, bootstrap_weights: th.Tensor | None, observations: th.Tensor, actions_pi: th.Tensor
-    ) -> th.Tensor | None:
-        """
-        :param bootstrap_weights: The critic's weights w(s', a') of this batch
-        :param observations: s of the batch
-        :param actions_pi: a~ ~ pi(s), the actions the actor loss evaluates
-        :return: Detached actor-loss weights of shape (batch, 1) per ``actor_weighting``, or None
-        """
-        if not self.weights_losses or self.actor_weighting == "none":
-            return None
-        if self.actor_weighting == "next":
-            return bootstrap_weights
-        return self.sample_weights(observations, actions_pi.detach()).unsqueeze(1)
-
-    def actor_objective(
-        self,
-        objective: th.Tensor,
-        q_values: th.Tensor,
-        observations: th.Tensor,
-        actions_pi: th.Tensor,
-        bootstrap_weights: th.Tensor | None,
-    ) -> th.Tensor:
-        """
-        The actor loss from the host's per-sample objective: ``mean_b[w_b objective_b]``, and with an actor penalty
-        ``mean_b[w_b objective_b] / mean_b |Q_b| + lambda mean_b z(s_b, a~_b)``; when fine-tuning scales the penalties
-        down on the batch's online rows (``finetune(online_penalty_scale=c)``), the penalty's mean is weighted by each
-        row's share (1 on the dataset's rows, c on the online ones), so that lambda keeps its meaning per fully
-        penalized row.
-
-        :param objective: The host's per-sample actor loss (e.g. SAC's ``alpha log pi(a~|s) - min_j Q_j(s, a~)``),
-            shape (batch, 1)
-        :param q_values: The Q-values in it, shape (batch, 1): their detached batch mean ``|Q|`` scales the objective
-        :param observations: s of the batch
-        :param actions_pi: a~ ~ pi(s), reparametrized: the penalty's gradient flows into them
-        :param bootstrap_weights: The critic's weights w(s', a') of this batch, or None
-        :return: The actor loss
-        """
-        loss = weighted_mean(objective, self.actor_weights(bootstrap_weights, observations, actions_pi))
-        if self.actor_penalty == 0:
-            return loss
-        assert self.detector is not None, "train() needs a fitted detector: call learn() or fit_detector() first"
-        q_scale = q_values.detach().abs().mean().clamp_min(MIN_Q_SCALE)
-        rows = self._penalized_rows
-        if rows == 0:
-            return loss / q_scale
-        z = self.standardized_scores(self.detector.differentiable_score(observations[:rows], actions_pi[:rows]))
-        terms = z if self.actor_penalty_floor is None else z.clamp_min(self.actor_penalty_floor)
-        scales = None if rows is not None else self._row_penalty_scales
-        penalty = terms.mean() if scales is None else (scales * terms).sum() / scales.sum()
-        self._layer_statistics = {
-            **self._layer_statistics,
-            "rlad/penalty_actor_z": z.detach().mean(),
-            "rlad/actor_q_scale": q_scale,
-        }
-        return loss / q_scale + self.actor_penalty * self.penalty_scale * penalty
+        return self.update_terms.bootstrap(next_observations, next_actions)[0]
 
     # Fine-tuning
 

@@ -11,6 +11,7 @@ from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.policies import LayerNormTD3Policy
 from sb3_rlad.common.target_update import TargetUpdater
+from sb3_rlad.common.update_terms import UpdateTerms, actor_loss, target_terms, with_statistics
 
 SelfOfflineTD3 = TypeVar("SelfOfflineTD3", bound="OfflineTD3")
 
@@ -58,10 +59,10 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         update_actor = self._n_updates % self.policy_delay == 0
         optimizers = self._step_optimizers()
         if self._compiled_update is None:
-            losses, q_values = self._update(data, None, update_actor, *optimizers)
+            losses, q_values = self._update(data, None, self.update_terms, update_actor, *optimizers)
         else:
             noise = data.actions.clone().normal_(0, self.target_policy_noise)
-            losses, q_values = self._compiled_update(data, noise, update_actor, *optimizers)
+            losses, q_values = self._compiled_update(data, noise, self.update_terms, update_actor, *optimizers)
         if update_actor:
             self.update_targets()
         self.record_update(losses, q_values)
@@ -70,6 +71,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         self,
         data: ReplayBufferSamples,
         noise: th.Tensor | None,
+        terms: UpdateTerms | None,
         update_actor: bool,
         actor_optimizer: StepOptimizer,
         critic_optimizer: StepOptimizer,
@@ -79,6 +81,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
 
         :param data: The batch
         :param noise: The target policy noise N(0, target_policy_noise) before clipping (None: drawn here)
+        :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param update_actor: Whether this update includes the delayed actor update
         :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
         :param critic_optimizer: The critic's optimizer
@@ -90,7 +93,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
                 noise = data.actions.clone().normal_(0, self.target_policy_noise)
             noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
             next_actions = (self.actor_target(data.next_observations) + noise).clamp(-1, 1)
-            weights, target_penalty = self.bootstrap_terms(data.next_observations, next_actions)
+            weights, target_penalty = target_terms(terms, data.next_observations, next_actions)
             next_q_values = self._next_value(data, next_actions)
             if target_penalty is not None:
                 next_q_values = next_q_values - target_penalty
@@ -101,10 +104,10 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         descend(critic_loss, critic_optimizer)
         losses = {"critic_loss": critic_loss.detach()}
         if update_actor:
-            actor_loss = self._actor_loss(data, weights)
-            descend(actor_loss, actor_optimizer)
-            losses["actor_loss"] = actor_loss.detach()
-        return losses, th.cat(current_q_values, dim=1).detach()
+            loss = self._actor_loss(data, terms, weights)
+            descend(loss, actor_optimizer)
+            losses["actor_loss"] = loss.detach()
+        return with_statistics(losses, terms), th.cat(current_q_values, dim=1).detach()
 
     def _next_value(self, data: ReplayBufferSamples, next_actions: th.Tensor) -> th.Tensor:
         """
@@ -115,15 +118,16 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         next_q_values, _ = th.min(th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
         return next_q_values
 
-    def _actor_loss(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
+    def _actor_loss(self, data: ReplayBufferSamples, terms: UpdateTerms | None, weights: th.Tensor | None) -> th.Tensor:
         """
         :param data: The batch
+        :param terms: The update's terms, or None
         :param weights: The per-sample weights of the critic loss, or None
-        :return: The actor loss on ``-Q_1(s_b, pi(s_b))`` (:meth:`actor_objective`)
+        :return: The actor loss on ``-Q_1(s_b, pi(s_b))`` (with the terms', :func:`~sb3_rlad.common.update_terms.actor_loss`)
         """
         actions_pi = self.actor(data.observations)
         q1_pi = self.critic.q1_forward(data.observations, actions_pi)
-        return self.actor_objective(-q1_pi, q1_pi, data.observations, actions_pi, weights)
+        return actor_loss(terms, -q1_pi, q1_pi, data.observations, actions_pi, weights)
 
     def learn(
         self: SelfOfflineTD3,

@@ -8,6 +8,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.offline_buffer import OfflineReplayBuffer
+from sb3_rlad.common.update_terms import UpdateTerms
 from sb3_rlad.td3 import OfflineTD3
 
 SelfTD3BC = TypeVar("SelfTD3BC", bound="TD3BC")
@@ -74,8 +75,8 @@ class TD3BC(OfflineTD3):
             **kwargs,
         )
 
-    def _actor_loss(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
-        """:return: TD3+BC's actor loss on the batch (``weights`` is None: TD3+BC has none)"""
+    def _actor_loss(self, data: ReplayBufferSamples, terms: UpdateTerms | None, weights: th.Tensor | None) -> th.Tensor:
+        """:return: TD3+BC's actor loss on the batch (``terms`` is None: TD3+BC has none)"""
         actions_pi = self.actor(data.observations)
         q1_pi = self.critic.q1_forward(data.observations, actions_pi)
         lmbda = self.alpha / q1_pi.abs().mean().detach()

@@ -8,6 +8,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.soft_actor_critic import SoftActorCritic
+from sb3_rlad.common.update_terms import UpdateTerms, actor_loss
 
 SelfOfflineTQC = TypeVar("SelfOfflineTQC", bound="OfflineTQC")
 
@@ -90,11 +91,12 @@ class OfflineTQC(SoftActorCritic, TQC):
         actions_pi: th.Tensor,
         log_prob: th.Tensor,
         ent_coef: th.Tensor,
+        terms: UpdateTerms | None,
         weights: th.Tensor | None,
     ) -> th.Tensor:
         """:return: The actor loss on ``alpha log pi(a~_b|s_b) - mean_{n,k} theta_{n,k}(s_b, a~_b)``"""
         qf_pi = self.critic(data.observations, actions_pi).mean(dim=2).mean(dim=1, keepdim=True)
-        return self.actor_objective(ent_coef * log_prob - qf_pi, qf_pi, data.observations, actions_pi, weights)
+        return actor_loss(terms, ent_coef * log_prob - qf_pi, qf_pi, data.observations, actions_pi, weights)
 
     def _q_statistics(self, current_q_values: th.Tensor) -> th.Tensor:
         """:return: Every critic's quantiles, shape (batch, n_critics, n_quantiles)"""
