@@ -1,14 +1,11 @@
 """The RLAD terms of one update: the detector's score as loss weights, a target penalty and an actor penalty."""
 
-from typing import TYPE_CHECKING
+from typing import Any
 
 import torch as th
 
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.rlad.weights import weight_statistics
-
-if TYPE_CHECKING:
-    from sb3_rlad.rlad.mixin import RLADMixin
 
 # Lower bound on the batch mean |Q| that divides the actor objective under an actor penalty
 MIN_Q_SCALE = 1e-3
@@ -20,10 +17,10 @@ class RLADTerms:
     they read the model's detector and settings at each batch, so that a refit detector or a decayed penalty acts
     from the next update on.
 
-    :param model: The RLAD model
+    :param model: The RLAD model (a :class:`~sb3_rlad.rlad.RLADMixin`, which holds these terms)
     """
 
-    def __init__(self, model: "RLADMixin"):
+    def __init__(self, model: Any):
         self.model = model
         self.statistics: dict[str, th.Tensor] = {}
 
