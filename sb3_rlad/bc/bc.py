@@ -1,6 +1,6 @@
 """Behaviour cloning on the offline loop: a deterministic (MSE) or a Gaussian (maximum-likelihood) policy."""
 
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import torch as th
 from gymnasium import spaces
@@ -9,13 +9,23 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.bc.policies import ActorPolicy, DeterministicActor, DeterministicPolicy, GaussianActor, GaussianPolicy
-from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.fast_step import FunctionalAdam, StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_mean
 from sb3_rlad.common.offline import DatasetLike, OfflineAlgorithm
 from sb3_rlad.common.target_update import TargetUpdater
 
 SelfBC = TypeVar("SelfBC", bound="BC")
 SelfGaussianBC = TypeVar("SelfGaussianBC", bound="GaussianBC")
+
+
+class BCOptimizers(NamedTuple):
+    """
+    What a behaviour-cloning update steps its optimizer with (see :func:`~sb3_rlad.common.fast_step.descend`).
+
+    :param actor: The actor's
+    """
+
+    actor: StepOptimizer
 
 
 class _OffPolicyHost(OffPolicyAlgorithm):
@@ -136,20 +146,20 @@ class BC(OfflineAlgorithm, _OffPolicyHost):
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         self._n_updates += 1
         update = self._update if self._compiled_update is None else self._compiled_update
-        losses, q_values = update(data, *self._step_optimizers())
+        losses, q_values = update(data, self._step_optimizers())
         self.update_targets()
         self.record_update(losses, q_values)
 
-    def _update(self, data: ReplayBufferSamples, actor_optimizer: StepOptimizer) -> tuple[dict[str, th.Tensor], None]:
+    def _update(self, data: ReplayBufferSamples, optimizers: BCOptimizers) -> tuple[dict[str, th.Tensor], None]:
         """
         One actor update on the cloning loss ``mean_b l(s_b, a_b)``.
 
         :param data: The batch
-        :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
+        :param optimizers: What the update steps the actor's optimizer with
         :return: The detached loss, and no Q-values (behaviour cloning has no critic)
         """
         actor_loss = self._cloning_loss(data, None)
-        descend(actor_loss, actor_optimizer)
+        descend(actor_loss, optimizers.actor)
         return {"actor_loss": actor_loss.detach()}, None
 
     def _cloning_loss(self, data: ReplayBufferSamples, weights: th.Tensor | None) -> th.Tensor:
@@ -161,8 +171,8 @@ class BC(OfflineAlgorithm, _OffPolicyHost):
         """
         return weighted_mean(self.actor.cloning_loss(data.observations, data.actions), weights)
 
-    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
-        return [self.policy.actor.optimizer]
+    def _update_optimizers(self) -> BCOptimizers:
+        return BCOptimizers(FunctionalAdam(self.policy.actor.optimizer))
 
     # Called while the model is set up, before the aliases exist
     def _optimizers(self) -> list[th.optim.Optimizer]:

@@ -11,7 +11,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 from sb3_rlad.bear.policies import BEARPolicy, BehaviourVAE, MlpPolicy
 from sb3_rlad.common.distributions import actor_log_prob, sample_squashed_gaussian
 from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
-from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.fast_step import FunctionalAdam, StepOptimizer, descend, functional
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.update_terms import UpdateTerms, actor_loss, target_terms, with_statistics
@@ -42,6 +42,25 @@ def mmd(samples_x: th.Tensor, samples_y: th.Tensor, kernel: MMDKernel = "laplaci
 
     squared = mean_kernel(samples_x, samples_x) + mean_kernel(samples_y, samples_y) - 2.0 * mean_kernel(samples_x, samples_y)
     return (squared + 1e-6).sqrt()
+
+
+class BEAROptimizers(NamedTuple):
+    """
+    What a BEAR update steps its optimizers with (see :func:`~sb3_rlad.common.fast_step.descend`), in the order of
+    its steps.
+
+    :param vae: The behaviour VAE's
+    :param critic: The critic's
+    :param actor: The actor's
+    :param ent_coef: The entropy coefficient's; None when the coefficient is fixed
+    :param lagrange: The Lagrange multiplier's
+    """
+
+    vae: StepOptimizer
+    critic: StepOptimizer
+    actor: StepOptimizer
+    ent_coef: StepOptimizer | None
+    lagrange: StepOptimizer
 
 
 class BEARNoise(NamedTuple):
@@ -191,14 +210,14 @@ class BEAR(OfflineAlgorithm, SAC):
     def _optimizers(self) -> list[th.optim.Optimizer]:
         return [*super()._optimizers(), self.vae.optimizer, self.lagrange_optimizer]
 
-    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
-        return [
-            self.vae.optimizer,
-            self.critic.optimizer,
-            self.actor.optimizer,
-            self.ent_coef_optimizer,
-            self.lagrange_optimizer,
-        ]
+    def _update_optimizers(self) -> BEAROptimizers:
+        return BEAROptimizers(
+            vae=FunctionalAdam(self.vae.optimizer),
+            critic=FunctionalAdam(self.critic.optimizer),
+            actor=FunctionalAdam(self.actor.optimizer),
+            ent_coef=functional(self.ent_coef_optimizer),
+            lagrange=FunctionalAdam(self.lagrange_optimizer),
+        )
 
     def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
         """``learning_rate`` drives the critic and the entropy coefficient as in SAC; the others keep their constants."""
@@ -218,10 +237,10 @@ class BEAR(OfflineAlgorithm, SAC):
         warming_up = self._n_updates < self.warmup_steps
         optimizers = self._step_optimizers()
         if self._compiled_update is None:
-            losses, q_values = self._update(data, None, self.update_terms, warming_up, *optimizers)
+            losses, q_values = self._update(data, None, self.update_terms, warming_up, optimizers)
         else:
             noise = self._draw_noise(data, warming_up)
-            losses, q_values = self._compiled_update(data, noise, self.update_terms, warming_up, *optimizers)
+            losses, q_values = self._compiled_update(data, noise, self.update_terms, warming_up, optimizers)
         if self._n_updates % self.target_update_interval == 0:
             self.update_targets()
         self._n_updates += 1
@@ -248,11 +267,7 @@ class BEAR(OfflineAlgorithm, SAC):
         noise: BEARNoise | None,
         terms: UpdateTerms | None,
         warming_up: bool,
-        vae_optimizer: StepOptimizer,
-        critic_optimizer: StepOptimizer,
-        actor_optimizer: StepOptimizer,
-        ent_coef_optimizer: StepOptimizer | None,
-        lagrange_optimizer: StepOptimizer,
+        optimizers: BEAROptimizers,
     ) -> tuple[dict[str, th.Tensor], th.Tensor]:
         """
         Steps 1-5 of one batch (the class docstring).
@@ -261,15 +276,11 @@ class BEAR(OfflineAlgorithm, SAC):
         :param noise: The update's random numbers (:meth:`_draw_noise`); None: each drawn where it is used
         :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param warming_up: Whether the actor minimizes the MMD term only (the first ``warmup_steps`` updates)
-        :param vae_optimizer: The behaviour VAE's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
-        :param critic_optimizer: The critic's optimizer
-        :param actor_optimizer: The actor's optimizer
-        :param ent_coef_optimizer: The entropy coefficient's optimizer; None when the coefficient is fixed
-        :param lagrange_optimizer: The Lagrange multiplier's optimizer
+        :param optimizers: What the update steps its optimizers with
         :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
         """
         vae_loss = self.vae.loss(data.observations, data.actions, self.vae_kl_weight, None if noise is None else noise.vae)
-        descend(vae_loss, vae_optimizer)
+        descend(vae_loss, optimizers.vae)
 
         with th.no_grad():
             target_q_values, next_actions = self._target(data, None if noise is None else noise.next_actions)
@@ -279,11 +290,9 @@ class BEAR(OfflineAlgorithm, SAC):
                 target_q_values = target_q_values - (1 - data.dones) * self.gamma * target_penalty
         current_q_values = self.critic(data.observations, data.actions)
         critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, weights)
-        descend(critic_loss, critic_optimizer)
+        descend(critic_loss, optimizers.critic)
 
-        losses = self._actor_and_lagrange_step(
-            data, terms, weights, noise, warming_up, actor_optimizer, ent_coef_optimizer, lagrange_optimizer
-        )
+        losses = self._actor_and_lagrange_step(data, terms, weights, noise, warming_up, optimizers)
         losses.update(vae_loss=vae_loss.detach(), critic_loss=critic_loss.detach())
         return with_statistics(losses, terms), th.cat(current_q_values, dim=1).detach()
 
@@ -314,9 +323,7 @@ class BEAR(OfflineAlgorithm, SAC):
         weights: th.Tensor | None,
         noise: BEARNoise | None,
         warming_up: bool,
-        actor_optimizer: StepOptimizer,
-        ent_coef_optimizer: StepOptimizer | None,
-        lagrange_optimizer: StepOptimizer,
+        optimizers: BEAROptimizers,
     ) -> dict[str, th.Tensor]:
         """The actor's step (MMD term only while warming up) and the Lagrange multiplier's; return their losses."""
         observations = data.observations
@@ -339,15 +346,15 @@ class BEAR(OfflineAlgorithm, SAC):
             actions_pi, log_prob = sample_squashed_gaussian(mean, log_std, None if noise is None else noise.actions)
             log_prob = log_prob.reshape(-1, 1)
             ent_coef = current_ent_coef(self)
-            losses.update(ent_coef_step(self, log_prob, ent_coef_optimizer))
+            losses.update(ent_coef_step(self, log_prob, optimizers.ent_coef))
             min_qf_pi = th.cat(self.critic(observations, actions_pi), dim=1).min(dim=1, keepdim=True).values
             objective = ent_coef * log_prob - min_qf_pi
             loss = loss + actor_loss(terms, objective, min_qf_pi, observations, actions_pi, weights)
             losses["ent_coef"] = ent_coef.mean()
-        descend(loss, actor_optimizer)
+        descend(loss, optimizers.actor)
 
         lagrange_loss = -(self.log_lagrange.exp() * (distance.detach() - self.mmd_threshold)).mean()
-        descend(lagrange_loss, lagrange_optimizer)
+        descend(lagrange_loss, optimizers.lagrange)
         with th.no_grad():
             self.log_lagrange.clamp_(*self.log_lagrange_bounds)
         losses.update(actor_loss=loss.detach(), mmd=distance.detach().mean(), lagrange=lagrange,

@@ -186,6 +186,11 @@ def gradient_descent(loss: th.Tensor, adam: AdamTensors) -> None:
 StepOptimizer = FunctionalAdam | AdamTensors
 
 
+def functional(optimizer: th.optim.Optimizer | None) -> FunctionalAdam | None:
+    """:return: The :class:`FunctionalAdam` of an optimizer, or None for an optimizer that is off"""
+    return None if optimizer is None else FunctionalAdam(optimizer)
+
+
 def descend(loss: th.Tensor, optimizer: StepOptimizer) -> None:
     """
     One optimizer step on ``loss``, the one convention of the gradient steps: :meth:`FunctionalAdam.descend` in

@@ -16,7 +16,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, ReplayB
 from stable_baselines3.common.utils import get_device, update_learning_rate
 
 from sb3_rlad.common.entropy import check_ent_coef
-from sb3_rlad.common.fast_step import AdamTensors, CompiledStep, FunctionalAdam, unsupported_reason
+from sb3_rlad.common.fast_step import CompiledStep, unsupported_reason
 from sb3_rlad.common.files import atomic_path
 from sb3_rlad.common.finetuning import OnlineFineTuning
 from sb3_rlad.common.mixed_buffer import MixedReplayBuffer
@@ -160,8 +160,8 @@ class OfflineAlgorithm(OnlineFineTuning):
         if self.fused_optimizers:
             self._fuse_optimizers()
         self._reset_update_statistics()
-        self._functional_adams = [None if opt is None else FunctionalAdam(opt) for opt in self._update_optimizers()]
-        self._adam_tensors: list[AdamTensors | None] = []
+        self._functional_adams = self._update_optimizers()
+        self._adam_tensors: Any = None
         self._compiled_update: Any = None
         if self.compile_update is True:
             self._use_compiled_update(True)
@@ -197,21 +197,26 @@ class OfflineAlgorithm(OnlineFineTuning):
         """The algorithm's whole update of one batch, as a function of tensors (compilable algorithms)."""
         raise NotImplementedError
 
-    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
-        """:return: The optimizers :meth:`_update` steps, in the order it takes them (None: one that is off)"""
-        return []
-
-    def _step_optimizers(self) -> list[Any]:
+    def _update_optimizers(self) -> Any:
         """
-        :return: What :meth:`_update` steps its optimizers with, in its order: their :class:`FunctionalAdam` in the
-            eager step, their :class:`AdamTensors` in the compiled one (taken once per ``train()`` call, with the
-            learning rates of its schedule); None where :meth:`_update_optimizers` has None
+        :return: The optimizers :meth:`_update` steps, by name: a NamedTuple of their
+            :class:`~sb3_rlad.common.fast_step.FunctionalAdam` (:func:`~sb3_rlad.common.fast_step.functional`; None
+            for one that is off), built once with the model
+        """
+        return ()
+
+    def _step_optimizers(self) -> Any:
+        """
+        :return: What :meth:`_update` steps its optimizers with, the NamedTuple of :meth:`_update_optimizers`: their
+            :class:`FunctionalAdam` in the eager step, their :class:`AdamTensors` in the compiled one (taken once per
+            ``train()`` call, with the learning rates of its schedule)
         """
         if self._compiled_update is None:
-            return list(self._functional_adams)
-        if not self._adam_tensors:
-            self._adam_tensors = [None if adam is None else adam.tensors() for adam in self._functional_adams]
-        return list(self._adam_tensors)
+            return self._functional_adams
+        if self._adam_tensors is None:
+            adams = self._functional_adams
+            self._adam_tensors = adams._make(None if adam is None else adam.tensors() for adam in adams)
+        return self._adam_tensors
 
     def set_dataset(self, dataset: DatasetLike) -> None:
         """
@@ -268,7 +273,7 @@ class OfflineAlgorithm(OnlineFineTuning):
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self._optimizers())
-        self._adam_tensors = []  # taken again, with this call's learning rates, at the first compiled step
+        self._adam_tensors = None  # taken again, with this call's learning rates, at the first compiled step
         for _ in range(gradient_steps):
             self._gradient_step(self._sample_batch(batch_size))
 

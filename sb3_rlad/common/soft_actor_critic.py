@@ -7,10 +7,24 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
-from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.fast_step import FunctionalAdam, StepOptimizer, descend, functional
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.update_terms import UpdateTerms, actor_loss, target_terms, with_statistics
+
+
+class SoftActorCriticOptimizers(NamedTuple):
+    """
+    What a soft actor-critic update steps its optimizers with (see :func:`~sb3_rlad.common.fast_step.descend`).
+
+    :param actor: The actor's
+    :param critic: The critic's
+    :param ent_coef: The entropy coefficient's; None when the coefficient is fixed
+    """
+
+    actor: StepOptimizer
+    critic: StepOptimizer
+    ent_coef: StepOptimizer | None
 
 
 class UpdateNoise(NamedTuple):
@@ -54,8 +68,10 @@ class SoftActorCritic(OfflineAlgorithm):
     target_update_interval: int
     gamma: float
 
-    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
-        return [self.actor.optimizer, self.critic.optimizer, self.ent_coef_optimizer]
+    def _update_optimizers(self) -> SoftActorCriticOptimizers:
+        return SoftActorCriticOptimizers(
+            FunctionalAdam(self.actor.optimizer), FunctionalAdam(self.critic.optimizer), functional(self.ent_coef_optimizer)
+        )
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         losses, q_values = self._run_update(data)
@@ -70,8 +86,8 @@ class SoftActorCritic(OfflineAlgorithm):
         if self._compiled_update is None:
             if self.use_sde:
                 self.actor.reset_noise()
-            return self._update(data, None, self.update_terms, *optimizers)
-        return self._compiled_update(data, self._draw_noise(data), self.update_terms, *optimizers)
+            return self._update(data, None, self.update_terms, optimizers)
+        return self._compiled_update(data, self._draw_noise(data), self.update_terms, optimizers)
 
     def _draw_noise(self, data: ReplayBufferSamples) -> UpdateNoise:
         """:return: The random numbers of :meth:`_update`, drawn in the order the eager step draws them"""
@@ -82,9 +98,7 @@ class SoftActorCritic(OfflineAlgorithm):
         data: ReplayBufferSamples,
         noise: UpdateNoise | None,
         terms: UpdateTerms | None,
-        actor_optimizer: StepOptimizer,
-        critic_optimizer: StepOptimizer,
-        ent_coef_optimizer: StepOptimizer | None,
+        optimizers: SoftActorCriticOptimizers,
     ) -> tuple[dict[str, th.Tensor], th.Tensor]:
         """
         The entropy-coefficient, critic and actor updates of one batch (SB3's ``SAC.train()`` order).
@@ -92,14 +106,12 @@ class SoftActorCritic(OfflineAlgorithm):
         :param data: The batch
         :param noise: The update's random numbers (:meth:`_draw_noise`); None: each drawn where it is used
         :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
-        :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
-        :param critic_optimizer: The critic's optimizer
-        :param ent_coef_optimizer: The entropy coefficient's optimizer; None when the coefficient is fixed
+        :param optimizers: What the update steps its optimizers with
         :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
         """
         actions_pi, log_prob = actor_log_prob(self.actor, data.observations, None if noise is None else noise.actions)
         ent_coef = current_ent_coef(self)
-        losses = ent_coef_step(self, log_prob, ent_coef_optimizer)
+        losses = ent_coef_step(self, log_prob, optimizers.ent_coef)
 
         with th.no_grad():
             next_noise = None if noise is None else noise.next_actions
@@ -110,9 +122,9 @@ class SoftActorCritic(OfflineAlgorithm):
         current_q_values = self.critic(data.observations, data.actions)
         critic_noise = None if noise is None else noise.critic
         critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights, critic_noise)
-        descend(critic_loss, critic_optimizer)
+        descend(critic_loss, optimizers.critic)
         loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, terms, weights)
-        descend(loss, actor_optimizer)
+        descend(loss, optimizers.actor)
         losses.update(critic_loss=critic_loss.detach(), actor_loss=loss.detach(), ent_coef=ent_coef.mean())
         losses.update({name: value.detach() for name, value in critic_logs.items()})
         return with_statistics(losses, terms), self._q_statistics(current_q_values).detach()

@@ -9,9 +9,10 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from sb3_rlad.common.batch_renorm import make_branch_free, set_renorm_training
 from sb3_rlad.common.distributions import actor_log_prob
 from sb3_rlad.common.entropy import current_ent_coef, ent_coef_step
-from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.fast_step import FunctionalAdam, descend, functional
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
+from sb3_rlad.common.soft_actor_critic import SoftActorCriticOptimizers
 from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.common.update_terms import UpdateTerms, actor_loss, target_terms, with_statistics
 
@@ -51,8 +52,10 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
     def _make_target_updaters(self) -> list[TargetUpdater]:
         return []  # CrossQ has no target network
 
-    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
-        return [self.actor.optimizer, self.critic.optimizer, self.ent_coef_optimizer]
+    def _update_optimizers(self) -> SoftActorCriticOptimizers:
+        return SoftActorCriticOptimizers(
+            FunctionalAdam(self.actor.optimizer), FunctionalAdam(self.critic.optimizer), functional(self.ent_coef_optimizer)
+        )
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         # CrossQ counts the update first: the delayed updates happen when the count is a multiple of policy_delay.
@@ -62,13 +65,13 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         if self._compiled_update is None:
             if self.use_sde:
                 self.actor.reset_noise()
-            losses, q_values = self._update(data, None, None, self.update_terms, update_actor, *optimizers)
+            losses, q_values = self._update(data, None, None, self.update_terms, update_actor, optimizers)
         else:
             # The random numbers of the update, drawn in the eager step's order: at s', then (delayed updates) at s
             next_noise = th.empty_like(data.actions).normal_()
             actor_noise = th.empty_like(data.actions).normal_() if update_actor else None
             terms = self.update_terms
-            losses, q_values = self._compiled_update(data, next_noise, actor_noise, terms, update_actor, *optimizers)
+            losses, q_values = self._compiled_update(data, next_noise, actor_noise, terms, update_actor, optimizers)
         self.record_update(losses, q_values)
 
     def _update(
@@ -78,9 +81,7 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         actor_noise: th.Tensor | None,
         terms: UpdateTerms | None,
         update_actor: bool,
-        actor_optimizer: StepOptimizer,
-        critic_optimizer: StepOptimizer,
-        ent_coef_optimizer: StepOptimizer | None,
+        optimizers: SoftActorCriticOptimizers,
     ) -> tuple[dict[str, th.Tensor], th.Tensor]:
         """
         The critic update of one batch and, every ``policy_delay`` updates, the entropy coefficient's and the
@@ -91,9 +92,7 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         :param actor_noise: The same of a~ ~ pi(s) (delayed updates only)
         :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param update_actor: Whether this update includes the delayed updates
-        :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
-        :param critic_optimizer: The critic's optimizer
-        :param ent_coef_optimizer: The entropy coefficient's optimizer; None when the coefficient is fixed
+        :param optimizers: What the update steps its optimizers with
         :return: The detached losses and the critic's Q-values of the batch, shape (n_critics, batch, 1)
         """
         # The coefficient of the whole update, before a delayed step changes it
@@ -123,7 +122,7 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
             target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_q_values
 
         critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)
-        descend(critic_loss, critic_optimizer)
+        descend(critic_loss, optimizers.critic)
         losses = {"critic_loss": critic_loss.detach(), "ent_coef": ent_coef.mean()}
         if not update_actor:
             return with_statistics(losses, terms), current_q_values.detach()
@@ -131,11 +130,11 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         set_renorm_training(self._actor_renorms, True)
         actions_pi, log_prob = actor_log_prob(self.actor, data.observations, actor_noise)
         set_renorm_training(self._actor_renorms, False)
-        losses.update(ent_coef_step(self, log_prob, ent_coef_optimizer))
+        losses.update(ent_coef_step(self, log_prob, optimizers.ent_coef))
         set_renorm_training(self._critic_renorms, False)
         min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
         loss = actor_loss(terms, ent_coef * log_prob - min_qf_pi, min_qf_pi, data.observations, actions_pi, weights)
-        descend(loss, actor_optimizer)
+        descend(loss, optimizers.actor)
         losses["actor_loss"] = loss.detach()
         return with_statistics(losses, terms), current_q_values.detach()
 

@@ -1,20 +1,37 @@
 """Implicit Q-Learning (Kostrikov et al. 2021) on the offline loop."""
 
 import math
-from typing import Any, ClassVar, Literal, TypeVar
+from typing import Any, ClassVar, Literal, NamedTuple, TypeVar
 
 import torch as th
 from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
 
 from sb3_rlad.bc.bc import GaussianBC
-from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.fast_step import FunctionalAdam, StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import DatasetLike
 from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.iql.policies import IQLPolicy, ValueNetwork
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
+
+
+class IQLOptimizers(NamedTuple):
+    """
+    What an IQL update steps its optimizers with (see :func:`~sb3_rlad.common.fast_step.descend`), in the order of
+    its steps.
+
+    :param value: The value network's
+    :param actor: The actor's
+    :param critic: The critic's
+    """
+
+    value: StepOptimizer
+    actor: StepOptimizer
+    critic: StepOptimizer
+
+
 ActorLRSchedule = Literal["cosine", "constant"]
 
 
@@ -140,17 +157,13 @@ class IQL(GaussianBC):
     def _update(  # type: ignore[override]
         self,
         data: ReplayBufferSamples,
-        value_optimizer: StepOptimizer,
-        actor_optimizer: StepOptimizer,
-        critic_optimizer: StepOptimizer,
+        optimizers: IQLOptimizers,
     ) -> tuple[dict[str, th.Tensor], th.Tensor]:
         """
         The value, actor and critic updates of one batch, in the order of the authors' code.
 
         :param data: The batch
-        :param value_optimizer: The value network's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
-        :param actor_optimizer: The actor's optimizer
-        :param critic_optimizer: The critic's optimizer
+        :param optimizers: What the update steps its optimizers with
         :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
         """
         observations, actions = data.observations, data.actions
@@ -158,23 +171,27 @@ class IQL(GaussianBC):
             q_values, _ = th.min(th.cat(self.critic_target(observations, actions), dim=1), dim=1, keepdim=True)
 
         value_loss = expectile_loss(q_values - self.value(observations), self.expectile)
-        descend(value_loss, value_optimizer)
+        descend(value_loss, optimizers.value)
 
         with th.no_grad():
             values, next_values = self.value(th.cat([observations, data.next_observations])).chunk(2)
             advantage_weights = th.exp(self.beta * (q_values - values)).clamp(max=self.max_weight)
             target_q_values = data.rewards + (1 - data.dones) * self.gamma * next_values
         actor_loss = self._cloning_loss(data, advantage_weights)
-        descend(actor_loss, actor_optimizer)
+        descend(actor_loss, optimizers.actor)
 
         current_q_values = self.critic(observations, actions)
         critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, None)
-        descend(critic_loss, critic_optimizer)
+        descend(critic_loss, optimizers.critic)
         losses = {"value_loss": value_loss, "actor_loss": actor_loss, "critic_loss": critic_loss}
         return {name: loss.detach() for name, loss in losses.items()}, th.cat(current_q_values, dim=1).detach()
 
-    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
-        return [self.policy.value.optimizer, self.policy.actor.optimizer, self.policy.critic.optimizer]
+    def _update_optimizers(self) -> IQLOptimizers:  # type: ignore[override]
+        return IQLOptimizers(
+            FunctionalAdam(self.policy.value.optimizer),
+            FunctionalAdam(self.policy.actor.optimizer),
+            FunctionalAdam(self.policy.critic.optimizer),
+        )
 
     def _own_learning_rates(self) -> dict[th.optim.Optimizer, float]:
         """With the cosine schedule, the actor's learning rate is ``learning_rate`` times the cosine decay."""

@@ -1,4 +1,4 @@
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import torch as th
 from stable_baselines3 import TD3
@@ -6,7 +6,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.td3.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
-from sb3_rlad.common.fast_step import StepOptimizer, descend
+from sb3_rlad.common.fast_step import FunctionalAdam, StepOptimizer, descend
 from sb3_rlad.common.losses import weighted_ensemble_mse
 from sb3_rlad.common.offline import OfflineAlgorithm
 from sb3_rlad.common.policies import LayerNormTD3Policy
@@ -14,6 +14,18 @@ from sb3_rlad.common.target_update import TargetUpdater
 from sb3_rlad.common.update_terms import UpdateTerms, actor_loss, target_terms, with_statistics
 
 SelfOfflineTD3 = TypeVar("SelfOfflineTD3", bound="OfflineTD3")
+
+
+class TD3Optimizers(NamedTuple):
+    """
+    What a TD3 update steps its optimizers with (see :func:`~sb3_rlad.common.fast_step.descend`).
+
+    :param actor: The actor's
+    :param critic: The critic's
+    """
+
+    actor: StepOptimizer
+    critic: StepOptimizer
 
 
 class OfflineTD3(OfflineAlgorithm, TD3):
@@ -44,8 +56,8 @@ class OfflineTD3(OfflineAlgorithm, TD3):
     compilable = True
     exploration_noise_std = 0.1
 
-    def _update_optimizers(self) -> list[th.optim.Optimizer | None]:
-        return [self.actor.optimizer, self.critic.optimizer]
+    def _update_optimizers(self) -> TD3Optimizers:
+        return TD3Optimizers(FunctionalAdam(self.actor.optimizer), FunctionalAdam(self.critic.optimizer))
 
     def _make_target_updaters(self) -> list[TargetUpdater]:
         return [
@@ -59,10 +71,10 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         update_actor = self._n_updates % self.policy_delay == 0
         optimizers = self._step_optimizers()
         if self._compiled_update is None:
-            losses, q_values = self._update(data, None, self.update_terms, update_actor, *optimizers)
+            losses, q_values = self._update(data, None, self.update_terms, update_actor, optimizers)
         else:
             noise = data.actions.clone().normal_(0, self.target_policy_noise)
-            losses, q_values = self._compiled_update(data, noise, self.update_terms, update_actor, *optimizers)
+            losses, q_values = self._compiled_update(data, noise, self.update_terms, update_actor, optimizers)
         if update_actor:
             self.update_targets()
         self.record_update(losses, q_values)
@@ -73,8 +85,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         noise: th.Tensor | None,
         terms: UpdateTerms | None,
         update_actor: bool,
-        actor_optimizer: StepOptimizer,
-        critic_optimizer: StepOptimizer,
+        optimizers: TD3Optimizers,
     ) -> tuple[dict[str, th.Tensor], th.Tensor]:
         """
         The critic update of one batch and, every ``policy_delay`` updates, the actor's (SB3's ``TD3.train()``).
@@ -83,8 +94,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         :param noise: The target policy noise N(0, target_policy_noise) before clipping (None: drawn here)
         :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param update_actor: Whether this update includes the delayed actor update
-        :param actor_optimizer: The actor's optimizer (see :func:`~sb3_rlad.common.fast_step.descend`)
-        :param critic_optimizer: The critic's optimizer
+        :param optimizers: What the update steps its optimizers with
         :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
         """
         with th.no_grad():
@@ -101,11 +111,11 @@ class OfflineTD3(OfflineAlgorithm, TD3):
 
         current_q_values = self.critic(data.observations, data.actions)
         critic_loss = weighted_ensemble_mse(current_q_values, target_q_values, weights)
-        descend(critic_loss, critic_optimizer)
+        descend(critic_loss, optimizers.critic)
         losses = {"critic_loss": critic_loss.detach()}
         if update_actor:
             loss = self._actor_loss(data, terms, weights)
-            descend(loss, actor_optimizer)
+            descend(loss, optimizers.actor)
             losses["actor_loss"] = loss.detach()
         return with_statistics(losses, terms), th.cat(current_q_values, dim=1).detach()
 
