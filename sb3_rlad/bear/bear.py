@@ -235,19 +235,16 @@ class BEAR(OfflineAlgorithm, SAC):
 
     def _gradient_step(self, data: ReplayBufferSamples) -> None:
         warming_up = self._n_updates < self.warmup_steps
-        optimizers = self._step_optimizers()
-        if self._compiled_update is None:
-            losses, q_values = self._update(data, None, self.update_terms, warming_up, optimizers)
-        else:
-            noise = self._draw_noise(data, warming_up)
-            losses, q_values = self._compiled_update(data, noise, self.update_terms, warming_up, optimizers)
+        noise = self._draw_noise(data, warming_up)
+        update = self._update if self._compiled_update is None else self._compiled_update
+        losses, q_values = update(data, noise, self.update_terms, warming_up, self._step_optimizers())
         if self._n_updates % self.target_update_interval == 0:
             self.update_targets()
         self._n_updates += 1
         self.record_update(losses, q_values)
 
     def _draw_noise(self, data: ReplayBufferSamples, warming_up: bool) -> BEARNoise:
-        """:return: The random numbers of :meth:`_update`, drawn in the order the eager step draws them"""
+        """:return: The random numbers of :meth:`_update`, in the order of its steps"""
         (batch_size, action_dim), latent_dim = data.actions.shape, self.vae.latent_dim
 
         def normal(*shape: int) -> th.Tensor:
@@ -264,7 +261,7 @@ class BEAR(OfflineAlgorithm, SAC):
     def _update(
         self,
         data: ReplayBufferSamples,
-        noise: BEARNoise | None,
+        noise: BEARNoise,
         terms: UpdateTerms | None,
         warming_up: bool,
         optimizers: BEAROptimizers,
@@ -273,17 +270,17 @@ class BEAR(OfflineAlgorithm, SAC):
         Steps 1-5 of one batch (the class docstring).
 
         :param data: The batch
-        :param noise: The update's random numbers (:meth:`_draw_noise`); None: each drawn where it is used
+        :param noise: The update's random numbers (:meth:`_draw_noise`)
         :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param warming_up: Whether the actor minimizes the MMD term only (the first ``warmup_steps`` updates)
         :param optimizers: What the update steps its optimizers with
         :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
         """
-        vae_loss = self.vae.loss(data.observations, data.actions, self.vae_kl_weight, None if noise is None else noise.vae)
+        vae_loss = self.vae.loss(data.observations, data.actions, self.vae_kl_weight, noise.vae)
         descend(vae_loss, optimizers.vae)
 
         with th.no_grad():
-            target_q_values, next_actions = self._target(data, None if noise is None else noise.next_actions)
+            target_q_values, next_actions = self._target(data, noise.next_actions)
             weights, target_penalty = target_terms(terms, data.next_observations, next_actions)
             if target_penalty is not None:
                 # The penalty of the value at a'*, inside the discount: y = r + gamma (1 - d) (v(s', a'*) - penalty)
@@ -321,29 +318,22 @@ class BEAR(OfflineAlgorithm, SAC):
         data: ReplayBufferSamples,
         terms: UpdateTerms | None,
         weights: th.Tensor | None,
-        noise: BEARNoise | None,
+        noise: BEARNoise,
         warming_up: bool,
         optimizers: BEAROptimizers,
     ) -> dict[str, th.Tensor]:
         """The actor's step (MMD term only while warming up) and the Lagrange multiplier's; return their losses."""
         observations = data.observations
         mean, log_std, _ = self.actor.get_action_dist_params(observations)
-        mmd_noise = (
-            th.randn(mean.shape[0], self.n_mmd_samples, mean.shape[1], device=mean.device)
-            if noise is None
-            else noise.mmd_policy
-        )
-        policy_samples = mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * mmd_noise
+        policy_samples = mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * noise.mmd_policy
         with th.no_grad():
-            behaviour_samples = self.vae.sample_raw(
-                observations, self.n_mmd_samples, None if noise is None else noise.mmd_behaviour
-            )
+            behaviour_samples = self.vae.sample_raw(observations, self.n_mmd_samples, noise.mmd_behaviour)
         distance = mmd(policy_samples, behaviour_samples, self.mmd_kernel, self.mmd_sigma)
         lagrange = self.log_lagrange.detach().exp()
         loss = (lagrange * (distance - self.mmd_threshold)).mean()
         losses: dict[str, th.Tensor] = {}
         if not warming_up:
-            actions_pi, log_prob = sample_squashed_gaussian(mean, log_std, None if noise is None else noise.actions)
+            actions_pi, log_prob = sample_squashed_gaussian(mean, log_std, noise.actions)
             log_prob = log_prob.reshape(-1, 1)
             ent_coef = current_ent_coef(self)
             losses.update(ent_coef_step(self, log_prob, optimizers.ent_coef))

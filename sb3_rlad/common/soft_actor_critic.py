@@ -49,9 +49,9 @@ class SoftActorCritic(OfflineAlgorithm):
     hooks a host or a subclass changes: the target (:meth:`_target_q_values`), the critic loss
     (:meth:`_critic_loss`), the actor loss (:meth:`_actor_loss`) and the Q-values it reports
     (:meth:`_q_statistics`). ``compile_update`` runs that same function compiled: the three updates as one graph
-    (``torch.autograd.grad`` and Adam written with ``_foreach`` ops on the optimizers' own state; the batch and
-    the policy's Gaussian noise are drawn outside it, from the same random stream as the eager step), about
-    1.5-2x faster on CPU. Overridden hooks must be traceable (no optimizer steps or Python state inside them).
+    (``torch.autograd.grad`` and Adam written with ``_foreach`` ops on the optimizers' own state), about 1.5-2x
+    faster on CPU. The update's random numbers are drawn before it, once, for both (:meth:`_draw_noise`, in SB3's
+    order). Overridden hooks must be traceable (no optimizer steps or Python state inside them).
     ``target_update_interval`` counts gradient steps over the whole run.
 
     Put it first in the bases: ``class OfflineSAC(SoftActorCritic, SAC)``.
@@ -81,22 +81,21 @@ class SoftActorCritic(OfflineAlgorithm):
         self.record_update(losses, q_values)
 
     def _run_update(self, data: ReplayBufferSamples) -> tuple[dict[str, th.Tensor], th.Tensor]:
-        """:return: :meth:`_update` of the batch, eager or compiled (then with the random numbers drawn before it)"""
-        optimizers = self._step_optimizers()
-        if self._compiled_update is None:
-            if self.use_sde:
-                self.actor.reset_noise()
-            return self._update(data, None, self.update_terms, optimizers)
-        return self._compiled_update(data, self._draw_noise(data), self.update_terms, optimizers)
+        """:return: :meth:`_update` of the batch, eager or compiled, with the random numbers drawn before it"""
+        if self.use_sde:
+            self.actor.reset_noise()
+        update = self._update if self._compiled_update is None else self._compiled_update
+        return update(data, self._draw_noise(data), self.update_terms, self._step_optimizers())
 
     def _draw_noise(self, data: ReplayBufferSamples) -> UpdateNoise:
-        """:return: The random numbers of :meth:`_update`, drawn in the order the eager step draws them"""
+        """:return: The random numbers of :meth:`_update`, in the order SB3's update draws them (a gSDE actor, which
+        holds its own noise, leaves the policy's unused)"""
         return UpdateNoise(th.empty_like(data.actions).normal_(), th.empty_like(data.actions).normal_())
 
     def _update(
         self,
         data: ReplayBufferSamples,
-        noise: UpdateNoise | None,
+        noise: UpdateNoise,
         terms: UpdateTerms | None,
         optimizers: SoftActorCriticOptimizers,
     ) -> tuple[dict[str, th.Tensor], th.Tensor]:
@@ -104,24 +103,22 @@ class SoftActorCritic(OfflineAlgorithm):
         The entropy-coefficient, critic and actor updates of one batch (SB3's ``SAC.train()`` order).
 
         :param data: The batch
-        :param noise: The update's random numbers (:meth:`_draw_noise`); None: each drawn where it is used
+        :param noise: The update's random numbers (:meth:`_draw_noise`)
         :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param optimizers: What the update steps its optimizers with
         :return: The detached losses and the critic's Q-values of the batch, shape (batch, n_critics)
         """
-        actions_pi, log_prob = actor_log_prob(self.actor, data.observations, None if noise is None else noise.actions)
+        actions_pi, log_prob = actor_log_prob(self.actor, data.observations, noise.actions)
         ent_coef = current_ent_coef(self)
         losses = ent_coef_step(self, log_prob, optimizers.ent_coef)
 
         with th.no_grad():
-            next_noise = None if noise is None else noise.next_actions
-            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, next_noise)
+            next_actions, next_log_prob = actor_log_prob(self.actor, data.next_observations, noise.next_actions)
             weights, target_penalty = target_terms(terms, data.next_observations, next_actions)
             target_q_values = self._target_q_values(data, next_actions, next_log_prob, ent_coef, target_penalty)
 
         current_q_values = self.critic(data.observations, data.actions)
-        critic_noise = None if noise is None else noise.critic
-        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights, critic_noise)
+        critic_loss, critic_logs = self._critic_loss(data, current_q_values, target_q_values, weights, noise.critic)
         descend(critic_loss, optimizers.critic)
         loss = self._actor_loss(data, actions_pi, log_prob, ent_coef, terms, weights)
         descend(loss, optimizers.actor)
@@ -164,7 +161,7 @@ class SoftActorCritic(OfflineAlgorithm):
         current_q_values: Any,
         target_q_values: th.Tensor,
         weights: th.Tensor | None,
-        noise: tuple[th.Tensor, ...] | None,
+        noise: tuple[th.Tensor, ...],
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """
         :param data: The batch
@@ -172,8 +169,7 @@ class SoftActorCritic(OfflineAlgorithm):
             shape (batch, 1)
         :param target_q_values: The Bellman targets, shape (batch, 1)
         :param weights: Per-sample weights of the squared errors, or None
-        :param noise: The random numbers of a host's own critic loss (``UpdateNoise.critic``; SAC's has none);
-            None: drawn where they are used
+        :param noise: The random numbers of a host's own critic loss (``UpdateNoise.critic``; SAC's has none)
         :return: The critic loss ``1/2 sum_j mean_b[w_b (Q_j(s_b, a_b) - y_b)^2]`` and extra statistics to log (none)
         """
         critic_loss = 0.5 * weighted_ensemble_mse(current_q_values, target_q_values, weights)

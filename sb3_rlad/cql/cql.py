@@ -196,7 +196,7 @@ class CQL(OfflineSAC):
         current_q_values: tuple[th.Tensor, ...],
         target_q_values: th.Tensor,
         weights: th.Tensor | None,
-        noise: tuple[th.Tensor, ...] | None,
+        noise: tuple[th.Tensor, ...],
     ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """
         The Bellman loss (weighted by ``weights`` if any) plus ``1/2 sum_j coefficient * gap_j``; logs ``cql_gap`` (the gap

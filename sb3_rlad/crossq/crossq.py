@@ -25,8 +25,8 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
     batches of the dataset, parameter for parameter (with ``fused_optimizers=False``, bit for bit). CrossQ has no
     target network: (s, a) and (s', a') with a' ~ pi(s') go through the BatchRenorm critics in one joint forward
     pass; the actor and the entropy coefficient are updated every ``policy_delay`` steps. ``compile_update`` runs
-    the same update compiled (two graphs: with and without the delayed updates; the policy's Gaussian noise is
-    drawn outside them, from the same random stream as the eager step).
+    the same update compiled (two graphs: with and without the delayed updates); the policy's Gaussian noise is
+    drawn before it, once, for both.
 
     :param policy: The policy model to use (MlpPolicy)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
@@ -61,23 +61,19 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         # CrossQ counts the update first: the delayed updates happen when the count is a multiple of policy_delay.
         self._n_updates += 1
         update_actor = self._n_updates % self.policy_delay == 0
-        optimizers = self._step_optimizers()
-        if self._compiled_update is None:
-            if self.use_sde:
-                self.actor.reset_noise()
-            losses, q_values = self._update(data, None, None, self.update_terms, update_actor, optimizers)
-        else:
-            # The random numbers of the update, drawn in the eager step's order: at s', then (delayed updates) at s
-            next_noise = th.empty_like(data.actions).normal_()
-            actor_noise = th.empty_like(data.actions).normal_() if update_actor else None
-            terms = self.update_terms
-            losses, q_values = self._compiled_update(data, next_noise, actor_noise, terms, update_actor, optimizers)
+        if self.use_sde:
+            self.actor.reset_noise()
+        # The random numbers of the update, in sb3-contrib's order: at s', then (delayed updates) at s
+        next_noise = th.empty_like(data.actions).normal_()
+        actor_noise = th.empty_like(data.actions).normal_() if update_actor else None
+        update = self._update if self._compiled_update is None else self._compiled_update
+        losses, q_values = update(data, next_noise, actor_noise, self.update_terms, update_actor, self._step_optimizers())
         self.record_update(losses, q_values)
 
     def _update(
         self,
         data: ReplayBufferSamples,
-        next_noise: th.Tensor | None,
+        next_noise: th.Tensor,
         actor_noise: th.Tensor | None,
         terms: UpdateTerms | None,
         update_actor: bool,
@@ -88,7 +84,7 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
         actor's (sb3-contrib's ``CrossQ.train()``).
 
         :param data: The batch
-        :param next_noise: The standard normal draws of a' ~ pi(s'); None: drawn where they are used
+        :param next_noise: The standard normal draws of a' ~ pi(s'), drawn before the update
         :param actor_noise: The same of a~ ~ pi(s) (delayed updates only)
         :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param update_actor: Whether this update includes the delayed updates

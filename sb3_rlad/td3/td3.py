@@ -35,8 +35,8 @@ class OfflineTD3(OfflineAlgorithm, TD3):
 
     The update is written once, in :meth:`_update`, with the bootstrap value and the actor loss as hooks
     (:meth:`_next_value`, which ReBRAC changes, and :meth:`_actor_loss`, which TD3+BC and ReBRAC change);
-    ``compile_update`` runs that same function compiled (two graphs: with and without the delayed actor update; the
-    target policy noise is drawn outside them, from the same random stream as the eager step).
+    ``compile_update`` runs that same function compiled (two graphs: with and without the delayed actor update); the
+    target policy noise is drawn before it, once, for both.
 
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, ..., LayerNormMlpPolicy: LayerNorm in the critics)
     :param env: The environment (or its id); default: the dataset's own env (spaces and evaluation only)
@@ -69,12 +69,9 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         # TD3 counts the update first: the delayed updates happen when the count is a multiple of policy_delay.
         self._n_updates += 1
         update_actor = self._n_updates % self.policy_delay == 0
-        optimizers = self._step_optimizers()
-        if self._compiled_update is None:
-            losses, q_values = self._update(data, None, self.update_terms, update_actor, optimizers)
-        else:
-            noise = data.actions.clone().normal_(0, self.target_policy_noise)
-            losses, q_values = self._compiled_update(data, noise, self.update_terms, update_actor, optimizers)
+        noise = data.actions.clone().normal_(0, self.target_policy_noise)
+        update = self._update if self._compiled_update is None else self._compiled_update
+        losses, q_values = update(data, noise, self.update_terms, update_actor, self._step_optimizers())
         if update_actor:
             self.update_targets()
         self.record_update(losses, q_values)
@@ -82,7 +79,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
     def _update(
         self,
         data: ReplayBufferSamples,
-        noise: th.Tensor | None,
+        noise: th.Tensor,
         terms: UpdateTerms | None,
         update_actor: bool,
         optimizers: TD3Optimizers,
@@ -91,7 +88,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         The critic update of one batch and, every ``policy_delay`` updates, the actor's (SB3's ``TD3.train()``).
 
         :param data: The batch
-        :param noise: The target policy noise N(0, target_policy_noise) before clipping (None: drawn here)
+        :param noise: The target policy noise N(0, target_policy_noise) before clipping, drawn before the update
         :param terms: The terms a layer above adds (weights, penalties), or None: the algorithm's own update
         :param update_actor: Whether this update includes the delayed actor update
         :param optimizers: What the update steps its optimizers with
@@ -99,8 +96,6 @@ class OfflineTD3(OfflineAlgorithm, TD3):
         """
         with th.no_grad():
             # Target policy smoothing: the action the target bootstraps from
-            if noise is None:
-                noise = data.actions.clone().normal_(0, self.target_policy_noise)
             noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
             next_actions = (self.actor_target(data.next_observations) + noise).clamp(-1, 1)
             weights, target_penalty = target_terms(terms, data.next_observations, next_actions)
