@@ -76,3 +76,20 @@ def test_layers_import_only_downwards() -> None:
             if module.startswith(layer):
                 # The top-level package imports every algorithm: a lower layer never imports it either
                 assert not [t for t in targets if t.startswith(forbidden) or t == "sb3_rlad"], f"{module} imports {targets}"
+
+
+# The plain algorithms, and the offline loop and update pieces every algorithm shares
+PLAIN_ALGORITHMS = ("sac", "td3", "tqc", "crossq", "cql", "iql", "bear", "bc", "td3_bc", "rebrac")
+SHARED_PIECES = ("offline", "finetuning", "update_monitor", "update_terms", "soft_actor_critic")
+PLAIN_CODE = [*(f"sb3_rlad/{name}" for name in PLAIN_ALGORITHMS), *(f"sb3_rlad/common/{name}.py" for name in SHARED_PIECES)]
+
+
+def test_the_baselines_and_the_offline_loop_know_nothing_of_rlad() -> None:
+    """No RLAD name (the layer, its detectors, its hooks) in their code; the package's own name aside."""
+    rlad_name = re.compile(r"rlad|detector|bootstrap_terms|actor_objective|layer_statistics", re.IGNORECASE)
+    paths = [path for name in PLAIN_CODE for path in sorted((ROOT / name).rglob("*.py")) or [ROOT / name]]
+    assert len(paths) > len(PLAIN_CODE)
+    for path in paths:
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            words = re.sub(r"sb3[_-]rlad", "", line)
+            assert not rlad_name.search(words), f"{path.relative_to(ROOT)}:{number}: {line.strip()}"

@@ -1,7 +1,7 @@
 """
-The terms that a layer above an algorithm passes into its update (the RLAD layer's detector terms): per-sample weights
-of the Bellman errors and a penalty of the bootstrapped values at the pairs the target bootstraps from, and the actor
-loss built from the algorithm's per-sample objective. An update given no terms (None) is the algorithm's own.
+The terms that a layer above an algorithm passes into its update: per-sample weights of the Bellman errors and a
+penalty of the bootstrapped values at the pairs the target bootstraps from, and the actor loss built from the
+algorithm's per-sample objective. An update given no terms (None) is the algorithm's own.
 """
 
 from typing import Protocol
