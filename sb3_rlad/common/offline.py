@@ -96,7 +96,7 @@ class OfflineAlgorithm(OnlineFineTuning):
         or ``train_freq`` are refused: there is no interaction)
     """
 
-    # Whether _update(data, noise..., update flags..., optimizers...) can run compiled (compile_update)
+    # Whether _update(data, noise, terms, update flags..., optimizers) can run compiled (compile_update)
     compilable: ClassVar[bool] = False
 
     # Set by the host algorithm's _setup_model() (SAC, TD3, TQC, CrossQ)
