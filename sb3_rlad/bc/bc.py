@@ -171,7 +171,7 @@ class BC(OfflineAlgorithm, _OffPolicyHost):
         """
         return weighted_mean(self.actor.cloning_loss(data.observations, data.actions), weights)
 
-    def _update_optimizers(self) -> BCOptimizers:
+    def _update_adams(self) -> BCOptimizers:
         return BCOptimizers(FunctionalAdam(self.policy.actor.optimizer))
 
     # Called while the model is set up, before the aliases exist

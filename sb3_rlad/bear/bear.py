@@ -210,7 +210,7 @@ class BEAR(OfflineAlgorithm, SAC):
     def _optimizers(self) -> list[th.optim.Optimizer]:
         return [*super()._optimizers(), self.vae.optimizer, self.lagrange_optimizer]
 
-    def _update_optimizers(self) -> BEAROptimizers:
+    def _update_adams(self) -> BEAROptimizers:
         return BEAROptimizers(
             vae=FunctionalAdam(self.vae.optimizer),
             critic=FunctionalAdam(self.critic.optimizer),

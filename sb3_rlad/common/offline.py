@@ -160,7 +160,7 @@ class OfflineAlgorithm(OnlineFineTuning):
         if self.fused_optimizers:
             self._fuse_optimizers()
         self._reset_update_statistics()
-        self._functional_adams = self._update_optimizers()
+        self._functional_adams = self._update_adams()
         self._adam_tensors: Any = None
         self._compiled_update: Any = None
         if self.compile_update is True:
@@ -197,7 +197,7 @@ class OfflineAlgorithm(OnlineFineTuning):
         """The algorithm's whole update of one batch, as a function of tensors (compilable algorithms)."""
         raise NotImplementedError
 
-    def _update_optimizers(self) -> Any:
+    def _update_adams(self) -> Any:
         """
         :return: The optimizers :meth:`_update` steps, by name: a NamedTuple of their
             :class:`~sb3_rlad.common.fast_step.FunctionalAdam` (:func:`~sb3_rlad.common.fast_step.functional`; None
@@ -207,7 +207,7 @@ class OfflineAlgorithm(OnlineFineTuning):
 
     def _step_optimizers(self) -> Any:
         """
-        :return: What :meth:`_update` steps its optimizers with, the NamedTuple of :meth:`_update_optimizers`: their
+        :return: What :meth:`_update` steps its optimizers with, the NamedTuple of :meth:`_update_adams`: their
             :class:`FunctionalAdam` in the eager step, their :class:`AdamTensors` in the compiled one (taken once per
             ``train()`` call, with the learning rates of its schedule)
         """

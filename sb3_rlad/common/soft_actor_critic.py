@@ -68,7 +68,7 @@ class SoftActorCritic(OfflineAlgorithm):
     target_update_interval: int
     gamma: float
 
-    def _update_optimizers(self) -> SoftActorCriticOptimizers:
+    def _update_adams(self) -> SoftActorCriticOptimizers:
         return SoftActorCriticOptimizers(
             FunctionalAdam(self.actor.optimizer), FunctionalAdam(self.critic.optimizer), functional(self.ent_coef_optimizer)
         )

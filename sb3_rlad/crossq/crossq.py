@@ -52,7 +52,7 @@ class OfflineCrossQ(OfflineAlgorithm, CrossQ):
     def _make_target_updaters(self) -> list[TargetUpdater]:
         return []  # CrossQ has no target network
 
-    def _update_optimizers(self) -> SoftActorCriticOptimizers:
+    def _update_adams(self) -> SoftActorCriticOptimizers:
         return SoftActorCriticOptimizers(
             FunctionalAdam(self.actor.optimizer), FunctionalAdam(self.critic.optimizer), functional(self.ent_coef_optimizer)
         )

@@ -186,7 +186,7 @@ class IQL(GaussianBC):
         losses = {"value_loss": value_loss, "actor_loss": actor_loss, "critic_loss": critic_loss}
         return {name: loss.detach() for name, loss in losses.items()}, th.cat(current_q_values, dim=1).detach()
 
-    def _update_optimizers(self) -> IQLOptimizers:  # type: ignore[override]
+    def _update_adams(self) -> IQLOptimizers:  # type: ignore[override]
         return IQLOptimizers(
             FunctionalAdam(self.policy.value.optimizer),
             FunctionalAdam(self.policy.actor.optimizer),

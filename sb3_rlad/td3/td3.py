@@ -56,7 +56,7 @@ class OfflineTD3(OfflineAlgorithm, TD3):
     compilable = True
     exploration_noise_std = 0.1
 
-    def _update_optimizers(self) -> TD3Optimizers:
+    def _update_adams(self) -> TD3Optimizers:
         return TD3Optimizers(FunctionalAdam(self.actor.optimizer), FunctionalAdam(self.critic.optimizer))
 
     def _make_target_updaters(self) -> list[TargetUpdater]:
